@@ -1,0 +1,67 @@
+cmake_minimum_required(VERSION 3.22)
+project(primereach VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+
+option(PR_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(PR_BUILD_BENCHMARKS "Build Google Benchmark programs" ON)
+option(PR_BUILD_EXAMPLES "Build the examples" ON)
+
+find_package(TBB REQUIRED)
+find_package(cppzmq REQUIRED)
+find_package(Eigen3 REQUIRED)
+find_package(msgpack CONFIG REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(Torch REQUIRED)
+find_package(Threads REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-restrict)
+
+# messages/: plain data types and their msgpack codec.
+file(GLOB PR_MESSAGES_SRC CONFIGURE_DEPENDS messages/*.cpp)
+add_library(pr_messages STATIC ${PR_MESSAGES_SRC})
+target_include_directories(pr_messages PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdlog fmt::fmt)
+
+# model/: libtorch code. Kept in few translation units (each costs ~30 s to compile).
+file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
+add_library(pr_model STATIC ${PR_MODEL_SRC})
+target_link_libraries(pr_model PUBLIC pr_messages ${TORCH_LIBRARIES})
+
+# nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
+file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp)
+add_library(pr_nodes STATIC ${PR_NODES_SRC})
+target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads)
+
+# graphs/: TBB flow-graph builder, runner, registry, presets.
+file(GLOB PR_GRAPHS_SRC CONFIGURE_DEPENDS graphs/*.cpp)
+add_library(pr_graphs STATIC ${PR_GRAPHS_SRC})
+target_link_libraries(pr_graphs PUBLIC pr_nodes TBB::tbb)
+
+# The command-line tool.
+file(GLOB PR_APP_SRC CONFIGURE_DEPENDS app/*.cpp)
+add_executable(primereach ${PR_APP_SRC})
+target_link_libraries(primereach PRIVATE pr_graphs pr_model CLI11::CLI11)
+
+if(PR_BUILD_EXAMPLES)
+  file(GLOB PR_EXAMPLES CONFIGURE_DEPENDS examples/*.cpp)
+  foreach(src ${PR_EXAMPLES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(example_${name} ${src})
+    target_link_libraries(example_${name} PRIVATE pr_graphs)
+  endforeach()
+endif()
+
+if(PR_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,21 @@
+#pragma once
+// Subcommands of the primereach tool. Each returns a process exit code:
+// 0 ok, 64 usage or configuration error, 65 unusable input, 70 a fatal error during the run.
+#include <CLI/CLI.hpp>
+#include <string>
+
+namespace pr::cli {
+
+inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
+
+/// The data path: --data, else $PRIMEREACH_DATA, else ../shared/data.
+std::string default_data_dir();
+
+void add_curate(CLI::App& app, int& rc);
+void add_run(CLI::App& app, int& rc);
+void add_nodes(CLI::App& app, int& rc);
+void add_scenario(CLI::App& app, int& rc);
+void add_demo(CLI::App& app, int& rc);
+void add_bench(CLI::App& app, int& rc);
+
+}  // namespace pr::cli

@@ -1,0 +1,119 @@
+// primereach curate | run | nodes
+#include <filesystem>
+#include <fmt/format.h>
+#include <iostream>
+#include <spdlog/spdlog.h>
+
+#include "app/cli.hpp"
+#include "app/curation_graph.hpp"
+#include "graphs/registry.hpp"
+#include "graphs/runner.hpp"
+#include "nodes/io/csv.hpp"
+
+namespace pr::cli {
+
+std::string default_data_dir() {
+  if (const char* d = std::getenv("PRIMEREACH_DATA")) return d;
+  return "../shared/data";
+}
+
+int report_run(const RunStats& s) {
+  std::string read;
+  for (const auto& [k, v] : s.samples) read += fmt::format(" {}={}", k, v);
+  spdlog::info("run: {} recordings in {:.2f} s; read:{}", s.recordings, s.seconds, read);
+  spdlog::info("run: {} sequences, {} discarded events, {} errors{}", s.sequences, s.discarded, s.errors,
+               s.fatal_errors ? fmt::format(" ({} fatal)", s.fatal_errors) : "");
+  return s.fatal_errors ? kSoftware : kOk;
+}
+
+int run_spec(const GraphSpec& spec, const RunOptions& opt) {
+  try {
+    return report_run(run_graph(spec, opt));
+  } catch (const ConfigError& e) {
+    spdlog::error("{}", e.what());
+    return kUsage;
+  } catch (const DataError& e) {
+    spdlog::error("{}", e.what());
+    return kDataErr;
+  }
+}
+
+void add_curate(CLI::App& app, int& rc) {
+  auto* cmd = app.add_subcommand("curate", "recordings -> Prime & Reach sequences (index.json, joints/*.npy, stats.json)");
+  auto o = std::make_shared<CurateOptions>();
+  auto threads = std::make_shared<int>(0);
+  auto print_graph = std::make_shared<bool>(false);
+  auto sequential = std::make_shared<bool>(false);
+  cmd->add_option("--format", o->format, "adt | hot3d | mps | hdepic | bvh")
+      ->check(CLI::IsMember({"adt", "hot3d", "mps", "hdepic", "bvh"}));
+  cmd->add_option("paths", o->paths, "recording folders / files");
+  cmd->add_option("--out", o->out, "dataset folder to write");
+  cmd->add_option("--gaze-out", o->gaze_out, "write every world gaze ray as CSV ({recording} is replaced)");
+  cmd->add_option("--gaze", o->gaze, "gaze file inside an MPS/ADT folder (default: the one under eye_gaze/)");
+  cmd->add_option("--window", o->window_s, "prime window w in seconds")->capture_default_str();
+  cmd->add_option("--near-miss", o->near_miss_m, "near-miss threshold in metres")->capture_default_str();
+  cmd->add_option("--min-movement", o->min_movement_m, "movement filter in metres")->capture_default_str();
+  cmd->add_option("--split-seed", o->split_seed, "seed of the 70/30 recording split")->capture_default_str();
+  cmd->add_option("--hand-threshold", o->hand_threshold_m, "in-hand distance (default: 0.15 m)");
+  cmd->add_option("--send", o->send, "run up to --split-after and send the rest to this endpoint (zmq)");
+  cmd->add_option("--receive", o->receive, "receive from this endpoint and run the rest of the graph");
+  cmd->add_option("--split-after", o->split_after, "where --send/--receive cut the graph")->capture_default_str();
+  cmd->add_option("--threads", *threads, "worker threads (0 = all cores)");
+  cmd->add_flag("--sequential", *sequential, "run on one thread without the flow graph");
+  cmd->add_flag("--print-graph", *print_graph, "print the graph line and exit");
+  cmd->callback([o, threads, print_graph, sequential, &rc] {
+    try {
+      GraphSpec g = curation_graph(*o);
+      if (*print_graph) {
+        std::cout << g.to_line() << "\n";
+        rc = kOk;
+        return;
+      }
+      spdlog::info("graph: {}", g.to_line());
+      RunOptions opt;
+      opt.threads = *threads;
+      opt.sequential = *sequential;
+      opt.progress_interval_s = 2.0;
+      rc = run_spec(g, opt);
+    } catch (const ConfigError& e) {
+      spdlog::error("{}", e.what());
+      rc = kUsage;
+    }
+  });
+}
+
+void add_run(CLI::App& app, int& rc) {
+  auto* cmd = app.add_subcommand("run", "run a graph line: \"reader path=... ! node k=v ! ...\"");
+  auto line = std::make_shared<std::string>();
+  auto threads = std::make_shared<int>(0);
+  auto sequential = std::make_shared<bool>(false);
+  cmd->add_option("graph", *line, "the graph line")->required();
+  cmd->add_option("--threads", *threads, "worker threads (0 = all cores)");
+  cmd->add_flag("--sequential", *sequential, "run on one thread without the flow graph");
+  cmd->callback([line, threads, sequential, &rc] {
+    try {
+      RunOptions opt;
+      opt.threads = *threads;
+      opt.sequential = *sequential;
+      opt.progress_interval_s = 2.0;
+      rc = run_spec(parse_graph_line(*line), opt);
+    } catch (const ConfigError& e) {
+      spdlog::error("{}", e.what());
+      rc = kUsage;
+    }
+  });
+}
+
+void add_nodes(CLI::App& app, int& rc) {
+  auto* cmd = app.add_subcommand("nodes", "list every node with its ports and parameters");
+  cmd->callback([&rc] {
+    for (const auto& d : Registry::instance().docs()) {
+      std::cout << fmt::format("{} ({})\n  {}\n  in:  {}\n  out: {}\n", d.name, d.kind, d.summary, d.inputs, d.outputs);
+      for (const auto& [k, v] : d.params) std::cout << fmt::format("  {}={}\n", k, v);
+      std::cout << "\n";
+    }
+    rc = kOk;
+  });
+}
+
+}  // namespace pr::cli

@@ -1,0 +1,29 @@
+#pragma once
+// The preset curation graph per input format, as a graph line users can print and edit.
+#include <string>
+#include <vector>
+
+#include "graphs/graph_spec.hpp"
+
+namespace pr {
+
+struct CurateOptions {
+  std::string format;
+  std::vector<std::string> paths;
+  std::string out;
+  std::string gaze_out;
+  std::string gaze;
+  double window_s = 10;
+  double near_miss_m = 0.05;
+  double min_movement_m = 0.20;
+  long long split_seed = 0;
+  double hand_threshold_m = -1;  // < 0: the format's default
+  std::string send, receive;
+  std::string split_after = "prime_detector";
+};
+
+/// reader ! gaze_projector [! gaze_csv_writer] ! event source ! prime_detector ! sequence_cutter
+/// ! dataset_writer — or the half before/after `split_after` with a zmq edge.
+GraphSpec curation_graph(const CurateOptions& o);
+
+}  // namespace pr

@@ -1,0 +1,126 @@
+#include "graphs/registry.hpp"
+
+#include <fmt/format.h>
+
+#include "nodes/adt_reader.hpp"
+#include "nodes/dataset_writer.hpp"
+#include "nodes/gaze_csv_writer.hpp"
+#include "nodes/gaze_projector.hpp"
+#include "nodes/hdepic_reader.hpp"
+#include "nodes/hot3d_reader.hpp"
+#include "nodes/in_hand_detector.hpp"
+#include "nodes/mps_reader.hpp"
+#include "nodes/prime_detector.hpp"
+#include "nodes/sequence_cutter.hpp"
+#include "nodes/zmq_sink.hpp"
+#include "nodes/zmq_source.hpp"
+
+namespace pr {
+
+const Registry& Registry::instance() {
+  static const Registry r;
+  return r;
+}
+
+void Registry::add_reader(NodeDoc d, ReaderFactory f) {
+  d.kind = "reader";
+  readers_[d.name] = std::move(f);
+  docs_.push_back(std::move(d));
+}
+void Registry::add_link(NodeDoc d, LinkFactory f) {
+  d.kind = "source";
+  links_[d.name] = std::move(f);
+  docs_.push_back(std::move(d));
+}
+void Registry::add_node(NodeDoc d, NodeFactory f) {
+  d.kind = "node";
+  nodes_[d.name] = std::move(f);
+  docs_.push_back(std::move(d));
+}
+
+template <class T>
+static NodeFactory factory() {
+  return [](const Params& p) { return std::unique_ptr<Node>(new T(p)); };
+}
+
+Registry::Registry() {
+  const std::string recording_out =
+      "StreamInfo, ObjectInfoBatch, PoseBatch, GazeSampleBatch, ObjectStateBatch, BodyBatch, HandBatch, "
+      "EventBatch, ErrorReport, EndOfStream";
+  add_reader({"adt_reader", "", "Aria Digital Twin ground truth (and generated scenarios)", "files", recording_out,
+              {{"path", "required — comma list of sequence folders"},
+               {"gaze", "eyegaze.csv — gaze file"},
+               {"body", "true — read Skeleton_*.json"},
+               {"dataset", "from metadata.json — dataset name"}}},
+             open_adt);
+  add_reader({"mps_reader", "", "Project Aria MPS output folders", "files", recording_out,
+              {{"path", "required — comma list of MPS folders"},
+               {"gaze", "eye_gaze/<first found> — gaze file"},
+               {"trajectory", "trajectory/closed_loop_trajectory.csv"},
+               {"hands", "true — read wrist_and_palm_poses.csv"},
+               {"dataset", "mps"}}},
+             open_mps);
+  add_reader({"hot3d_reader", "", "HOT3D Aria sequences (GT clock aligned to MPS device time)", "files", recording_out,
+              {{"path", "required — comma list of sequence folders"},
+               {"object_library", "../object_library"},
+               {"time_offset_ns", "estimated — device minus time-code clock"},
+               {"dataset", "hot3d"}}},
+             open_hot3d);
+  add_reader({"hdepic_reader", "", "HD-EPIC annotations (+ per-video MPS gaze when present)", "files", recording_out,
+              {{"path", "required — bundle folder or assoc_info.json"},
+               {"window_s", "10 — put window rule"},
+               {"use_priming_info", "true"}}},
+             open_hdepic);
+  add_link({"zmq_source", "", "receives a graph edge from another process (PULL)", "network",
+            "any (the sending graph's messages)",
+            {{"endpoint", "required — e.g. tcp://127.0.0.1:5555"},
+             {"bind", "true — bind (else connect)"},
+             {"hwm", "64 — receive high-water mark"},
+             {"timeout_s", "60 — give up after this long without a message"},
+             {"producers", "1 — senders whose end-of-link ends the stream"},
+             {"max_message_mb", "64 — larger messages are rejected"}}},
+           [](const Params& p) { return std::unique_ptr<Source>(new ZmqSource(p)); });
+  add_node({"gaze_projector", "", "eye gaze in the gaze frame -> world gaze rays (paper Eq. 1)",
+            "PoseBatch, GazeSampleBatch, HandBatch(device)", "GazeRayBatch, HandBatch(world), the rest",
+            {{"max_gap_s", "0.5"}, {"max_pending_s", "5"}, {"pose_history_s", "2"}}},
+           factory<GazeProjector>());
+  add_node({"in_hand_detector", "", "pick/put events from objects and hands (HOT3D/ADT rule)",
+            "ObjectInfoBatch, ObjectStateBatch, BodyBatch or HandBatch(world)", "EventBatch, the rest",
+            {{"hand_threshold_m", "0.15"}, {"distance", "center"}, {"speed_threshold", "0.05"},
+             {"angular_threshold", "0.3"}, {"search_s", "1"}, {"hands", "auto"}}},
+           factory<InHandDetector>());
+  add_node({"prime_detector", "", "prime time t_p: slab test + 5 cm near miss in [t_e - w, t_e]",
+            "GazeRayBatch, EventBatch", "Prime or Discard per event, the rest",
+            {{"window_s", "10"}, {"near_miss_m", "0.05"}, {"margin_s", "5"}, {"use_annotated", "true"}}},
+           factory<PrimeDetector>());
+  add_node({"sequence_cutter", "", "20-fps body frames of [t_p - 2 s, t_e], movement filter",
+            "BodyBatch, Prime", "Sequence or Discard per prime, the rest",
+            {{"fps", "20"}, {"lead_s", "2"}, {"min_movement_m", "0.2"}, {"max_gap_s", "0.25"}, {"keep_s", "20"}}},
+           factory<SequenceCutter>());
+  add_node({"gaze_csv_writer", "", "writes world gaze rays as CSV (t_s,ox,oy,oz,dx,dy,dz,depth_m)",
+            "GazeRayBatch", "everything (pass-through)", {{"file", "required — {recording} is replaced"}}},
+           factory<GazeCsvWriter>());
+  add_node({"dataset_writer", "", "writes index.json, joints/<id>.npy, stats.json (shared by all streams)",
+            "Sequence, Discard, ErrorReport, EndOfStream", "nothing",
+            {{"out", "required — dataset folder"}, {"split_seed", "0"}, {"train_fraction", "0.7"}, {"print", "true"}}},
+           factory<DatasetWriter>());
+  add_node({"zmq_sink", "", "sends everything to another process (PUSH), with back-pressure", "any", "nothing",
+            {{"endpoint", "required — e.g. tcp://127.0.0.1:5555"},
+             {"bind", "false — connect (else bind)"},
+             {"hwm", "64 — send high-water mark"},
+             {"timeout_s", "30 — a peer that takes nothing this long is unreachable"}}},
+           factory<ZmqSink>());
+}
+
+std::vector<Recording> Registry::open(const std::string& n, const Params& p) const { return readers_.at(n)(p); }
+std::unique_ptr<Source> Registry::open_link(const std::string& n, const Params& p) const { return links_.at(n)(p); }
+std::unique_ptr<Node> Registry::make(const std::string& n, const Params& p) const { return nodes_.at(n)(p); }
+
+void Registry::check_known(const std::string& n, std::size_t position) const {
+  if (is_reader(n) || is_link(n) || is_node(n)) return;
+  std::string known;
+  for (const auto& d : docs_) known += (known.empty() ? "" : ", ") + d.name;
+  throw ConfigError(fmt::format("element {}: unknown node '{}' (known: {})", position, n, known));
+}
+
+}  // namespace pr

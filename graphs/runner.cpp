@@ -1,0 +1,420 @@
+#include "graphs/runner.hpp"
+
+#include <oneapi/tbb/flow_graph.h>
+#include <oneapi/tbb/global_control.h>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <fmt/format.h>
+#include <mutex>
+#include <optional>
+#include <spdlog/spdlog.h>
+#include <thread>
+#include <unistd.h>
+
+#include "graphs/registry.hpp"
+#include "nodes/pipeline.hpp"
+#include "nodes/readers/stream_merger.hpp"
+
+namespace flow = tbb::flow;
+
+namespace pr {
+
+namespace {
+struct SampleCounter {
+  std::int64_t operator()(const PoseBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const GazeSampleBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const GazeRayBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const ObjectStateBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const BodyBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const HandBatch& b) const { return static_cast<std::int64_t>(b.samples.size()); }
+  std::int64_t operator()(const EventBatch& b) const { return static_cast<std::int64_t>(b.events.size()); }
+  std::int64_t operator()(const ObjectInfoBatch& b) const { return static_cast<std::int64_t>(b.objects.size()); }
+  template <class T>
+  std::int64_t operator()(const T&) const { return 1; }
+};
+}  // namespace
+
+std::int64_t sample_count(const Envelope& e) { return e.payload ? std::visit(SampleCounter{}, *e.payload) : 0; }
+
+namespace {
+
+// ------------------------------------------------------------------------------ bookkeeping
+
+/// Counters shared by the graph's nodes; atomics because nodes run on several threads.
+struct Counters {
+  std::atomic<std::int64_t> envelopes{0}, streams_ended{0}, sequences{0}, discarded{0}, errors{0}, fatal{0};
+  std::atomic<std::int64_t> read_by_type[128] = {};
+  std::atomic<std::int64_t> out_by_type[128] = {};
+  static int slot(MsgType t) { int v = static_cast<int>(t); return v < 100 ? v : v - 100 + 64; }
+};
+
+void tally(Counters& c, const Envelope& e) {
+  c.out_by_type[Counters::slot(e.type())] += sample_count(e);
+  switch (e.type()) {
+    case MsgType::kSequence: ++c.sequences; break;
+    case MsgType::kDiscard: ++c.discarded; break;
+    case MsgType::kError:
+      ++c.errors;
+      if (e.get<ErrorReport>()->fatal) ++c.fatal;
+      break;
+    case MsgType::kEndOfStream: ++c.streams_ended; break;
+    default: break;
+  }
+}
+
+RunStats stats_of(const Counters& c, std::int64_t recordings, double seconds) {
+  RunStats s;
+  s.recordings = recordings;
+  s.envelopes = c.envelopes;
+  for (int t : {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 100, 101}) {
+    auto type = static_cast<MsgType>(t);
+    std::int64_t r = c.read_by_type[Counters::slot(type)], o = c.out_by_type[Counters::slot(type)];
+    if (r) s.samples[to_string(type)] = r;
+    if (o) s.emitted[to_string(type)] = o;
+  }
+  s.errors = c.errors;
+  s.fatal_errors = c.fatal;
+  s.sequences = c.sequences;
+  s.discarded = c.discarded;
+  s.seconds = seconds;
+  return s;
+}
+
+/// Periodic progress on stderr: one rewritten line on a terminal, log lines otherwise.
+class Progress {
+ public:
+  Progress(const Counters& c, std::int64_t streams, double interval_s) : c_(c), streams_(streams) {
+    if (interval_s <= 0) return;
+    tty_ = ::isatty(2);
+    thread_ = std::thread([this, interval_s] {
+      std::unique_lock<std::mutex> lock(m_);
+      auto t0 = std::chrono::steady_clock::now();
+      while (!cv_.wait_for(lock, std::chrono::duration<double>(interval_s), [this] { return stop_; })) print(t0, false);
+      print(t0, true);
+    });
+  }
+  ~Progress() {
+    if (!thread_.joinable()) return;
+    { std::lock_guard<std::mutex> lock(m_); stop_ = true; }
+    cv_.notify_all();
+    thread_.join();
+  }
+
+ private:
+  void print(std::chrono::steady_clock::time_point t0, bool last) {
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::int64_t done = c_.streams_ended, n = streams_;
+    std::string bar;
+    if (n > 0) {
+      int w = 24, f = static_cast<int>(w * done / std::max<std::int64_t>(n, 1));
+      bar = "[" + std::string(f, '#') + std::string(w - f, '.') + "] ";
+    }
+    std::int64_t samples = 0;
+    for (const auto& v : c_.read_by_type) samples += v;
+    std::string line = fmt::format("{}{}/{} recordings, {:.2f} M samples read, {} sequences, {} discarded, {} errors, {:.1f} s",
+                                   bar, done, n, samples / 1e6, c_.sequences.load(), c_.discarded.load(),
+                                   c_.errors.load(), s);
+    if (tty_) std::fprintf(stderr, "\r%s%s", line.c_str(), last ? "\n" : "");
+    else std::fprintf(stderr, "progress: %s\n", line.c_str());
+    std::fflush(stderr);
+  }
+  const Counters& c_;
+  std::int64_t streams_;
+  bool tty_ = false, stop_ = false;
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::thread thread_;
+};
+
+// ------------------------------------------------------------------------------ the graph
+
+struct SourceItem {
+  std::size_t source = 0;
+  bool end = false;
+  Envelope env;
+};
+
+using Limiter = flow::limiter_node<SourceItem>;
+using Ports = std::tuple<Envelope>;
+using MFNode = flow::multifunction_node<Envelope, Ports>;
+using MergeNode = flow::multifunction_node<SourceItem, Ports>;
+
+/// Releases one unit of a file's limiter when the last envelope carrying it is destroyed.
+struct Throttle {
+  Limiter* limiter = nullptr;
+  std::atomic<bool> alive{true};
+};
+struct ThrottleToken : FlowToken {
+  explicit ThrottleToken(std::shared_ptr<Throttle> t) : throttle(std::move(t)) {}
+  ~ThrottleToken() override {
+    if (throttle->alive) throttle->limiter->decrementer().try_put(flow::continue_msg());
+  }
+  std::shared_ptr<Throttle> throttle;
+};
+
+/// A Node inside a TBB body: the emitter stamps sequence numbers and puts to the output port.
+struct NodeRunner {
+  std::unique_ptr<Node> node;
+  MFNode::output_ports_type* ports = nullptr;
+  StampingEmitter emitter{[this](Envelope e) { std::get<0>(*ports).try_put(std::move(e)); }};
+};
+
+/// Pulls one Source (a file of a recording, or a network link) from an input_node body.
+struct SourceRunner {
+  std::unique_ptr<Source> source;
+  std::size_t index = 0;
+  std::shared_ptr<Throttle> throttle;
+  bool ended = false;
+  Counters* counters = nullptr;
+
+  SourceItem next(tbb::flow_control& fc) {
+    SourceItem item;
+    item.source = index;
+    if (ended) {
+      fc.stop();
+      return item;
+    }
+    try {
+      if (source->next(item.env)) {
+        ++counters->envelopes;
+        counters->read_by_type[Counters::slot(item.env.type())] += sample_count(item.env);
+      } else {
+        ended = true;
+        item.end = true;
+      }
+    } catch (const std::exception& ex) {
+      // A source that throws has ended; what it read so far stays, the rest of the run goes on.
+      spdlog::error("{}: {}", source->name(), ex.what());
+      item.env = make_envelope(0, 0, 0, ErrorReport{source->name(), source->name(), ex.what(), false});
+      ended = true;
+    }
+    item.env.token = std::make_shared<ThrottleToken>(throttle);
+    return item;
+  }
+};
+
+
+struct Built {
+  flow::graph g;
+  std::vector<std::unique_ptr<flow::input_node<SourceItem>>> inputs;
+  std::vector<std::unique_ptr<Limiter>> limiters;
+  std::vector<std::shared_ptr<Throttle>> throttles;
+  std::vector<std::unique_ptr<SourceRunner>> source_runners;
+  std::vector<std::unique_ptr<MergeNode>> merges;
+  std::vector<std::unique_ptr<StreamMerger>> mergers;
+  std::vector<std::vector<std::unique_ptr<NodeRunner>>> chains;  // per recording
+  std::vector<std::vector<std::unique_ptr<MFNode>>> chain_nodes;
+  std::vector<std::unique_ptr<NodeRunner>> shared;
+  std::vector<std::unique_ptr<MFNode>> shared_nodes;
+  std::unique_ptr<flow::function_node<Envelope>> sink;
+  Counters counters;
+  std::int64_t streams = 0;
+
+  ~Built() {
+    // Tokens must not touch limiters once the graph is gone.
+    for (auto& t : throttles) t->alive = false;
+  }
+};
+
+std::unique_ptr<MFNode> wrap(flow::graph& g, NodeRunner* r) {
+  return std::make_unique<MFNode>(g, flow::serial, [r](const Envelope& e, MFNode::output_ports_type& ports) {
+    r->ports = &ports;
+    process_safely(*r->node, e, r->emitter);
+  });
+}
+
+SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t index, std::size_t in_flight) {
+  auto runner = std::make_unique<SourceRunner>();
+  runner->source = std::move(src);
+  runner->index = index;
+  runner->counters = &b.counters;
+  runner->throttle = std::make_shared<Throttle>();
+  b.limiters.push_back(std::make_unique<Limiter>(b.g, in_flight));
+  runner->throttle->limiter = b.limiters.back().get();
+  b.throttles.push_back(runner->throttle);
+  SourceRunner* raw = runner.get();
+  b.inputs.push_back(std::make_unique<flow::input_node<SourceItem>>(b.g, [raw](tbb::flow_control& fc) { return raw->next(fc); }));
+  flow::make_edge(*b.inputs.back(), *b.limiters.back());
+  b.source_runners.push_back(std::move(runner));
+  return raw;
+}
+
+/// Splits the node list at the first shared node: [0, split) per stream, [split, n) shared.
+std::size_t split_point(const std::vector<std::unique_ptr<Node>>& probe) {
+  for (std::size_t i = 0; i < probe.size(); ++i)
+    if (probe[i]->placement() == Placement::kShared) return i;
+  return probe.size();
+}
+
+RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
+  const auto& reg = Registry::instance();
+  const NodeSpec& head = spec.nodes.front();
+  std::vector<std::unique_ptr<Node>> nodes;
+  for (std::size_t i = 1; i < spec.nodes.size(); ++i) nodes.push_back(reg.make(spec.nodes[i].type, spec.nodes[i].params));
+  Counters c;
+  auto t0 = std::chrono::steady_clock::now();
+  SequentialPipeline pipe(std::move(nodes), [&](const Envelope& e) { tally(c, e); });
+  auto count_in = [&](const Envelope& e) {
+    ++c.envelopes;
+    c.read_by_type[Counters::slot(e.type())] += sample_count(e);
+    pipe.push(e);
+  };
+  std::int64_t n = 0;
+  if (reg.is_link(head.type)) {
+    auto link = reg.open_link(head.type, head.params);
+    Envelope e;
+    for (;;) {
+      try {
+        if (!link->next(e)) break;
+      } catch (const std::exception& ex) {
+        count_in(make_envelope(0, 0, 0, ErrorReport{link->name(), link->name(), ex.what(), false}));
+        break;
+      }
+      count_in(e);
+    }
+  } else {
+    auto recs = reg.open(head.type, head.params);
+    n = static_cast<std::int64_t>(recs.size());
+    Progress progress(c, n, opt.progress_interval_s);
+    for (std::size_t r = 0; r < recs.size(); ++r) read_recording_sequentially(r + 1, recs[r], count_in);
+  }
+  pipe.finish();
+  return stats_of(c, n, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+}
+
+}  // namespace
+
+RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
+  const auto& reg = Registry::instance();
+  if (spec.nodes.empty()) throw ConfigError("empty graph");
+  const NodeSpec& head = spec.nodes.front();
+  if (!reg.is_reader(head.type) && !reg.is_link(head.type)) {
+    reg.check_known(head.type, 1);
+    throw ConfigError(fmt::format("element 1 ({}) must be a reader or zmq_source, not a processing node", head.type));
+  }
+  for (std::size_t i = 1; i < spec.nodes.size(); ++i) {
+    reg.check_known(spec.nodes[i].type, i + 1);
+    if (!reg.is_node(spec.nodes[i].type))
+      throw ConfigError(fmt::format("element {} ({}) is a source; only the first element may be one", i + 1, spec.nodes[i].type));
+  }
+  // Build every node once up front so parameter errors surface before anything runs.
+  std::vector<std::unique_ptr<Node>> probe;
+  for (std::size_t i = 1; i < spec.nodes.size(); ++i) {
+    try {
+      probe.push_back(reg.make(spec.nodes[i].type, spec.nodes[i].params));
+    } catch (const ConfigError& e) {
+      throw ConfigError(fmt::format("element {} ({}): {}", i + 1, spec.nodes[i].type, e.what()));
+    }
+  }
+  if (opt.sequential) {
+    probe.clear();
+    return run_sequential(spec, opt);
+  }
+  const std::size_t split = split_point(probe);
+
+  std::optional<tbb::global_control> gc;
+  if (opt.threads > 0) gc.emplace(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(opt.threads));
+
+  auto b = std::make_unique<Built>();
+  auto t0 = std::chrono::steady_clock::now();
+
+  // Shared tail, ending in the tally.
+  for (std::size_t i = split; i < probe.size(); ++i) {
+    auto r = std::make_unique<NodeRunner>();
+    r->node = std::move(probe[i]);
+    b->shared_nodes.push_back(wrap(b->g, r.get()));
+    b->shared.push_back(std::move(r));
+  }
+  Counters* counters = &b->counters;
+  b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters](const Envelope& e) {
+    tally(*counters, e);
+  });
+  for (std::size_t i = 0; i + 1 < b->shared_nodes.size(); ++i) flow::make_edge(*b->shared_nodes[i], *b->shared_nodes[i + 1]);
+  flow::receiver<Envelope>& tail = b->shared_nodes.empty() ? static_cast<flow::receiver<Envelope>&>(*b->sink)
+                                                           : *b->shared_nodes.front();
+  if (!b->shared_nodes.empty()) flow::make_edge(*b->shared_nodes.back(), *b->sink);
+
+  // A per-stream chain; `first_probe` lets the first chain reuse the probe nodes.
+  auto make_chain = [&](bool use_probe) -> flow::receiver<Envelope>& {
+    std::vector<std::unique_ptr<NodeRunner>> runners;
+    std::vector<std::unique_ptr<MFNode>> nodes;
+    for (std::size_t i = 0; i < split; ++i) {
+      auto r = std::make_unique<NodeRunner>();
+      r->node = use_probe ? std::move(probe[i]) : reg.make(spec.nodes[i + 1].type, spec.nodes[i + 1].params);
+      nodes.push_back(wrap(b->g, r.get()));
+      runners.push_back(std::move(r));
+    }
+    for (std::size_t i = 0; i + 1 < nodes.size(); ++i) flow::make_edge(*nodes[i], *nodes[i + 1]);
+    if (!nodes.empty()) flow::make_edge(*nodes.back(), tail);
+    b->chains.push_back(std::move(runners));
+    b->chain_nodes.push_back(std::move(nodes));
+    if (b->chain_nodes.back().empty()) return tail;
+    return *b->chain_nodes.back().front();
+  };
+
+  std::vector<Recording> recs;
+  if (reg.is_link(head.type)) {
+    flow::receiver<Envelope>& chain = make_chain(true);
+    auto link = reg.open_link(head.type, head.params);
+    add_source(*b, std::move(link), 0, opt.in_flight_per_file);
+    // The link's envelopes are already merged streams: unwrap and pass on.
+    auto unwrap = std::make_unique<MergeNode>(b->g, flow::serial, [](const SourceItem& it, MergeNode::output_ports_type& p) {
+      if (!it.end) std::get<0>(p).try_put(it.env);
+    });
+    flow::make_edge(*b->limiters.back(), *unwrap);
+    flow::make_edge(std::get<0>(unwrap->output_ports()), chain);
+    b->merges.push_back(std::move(unwrap));
+  } else {
+    recs = reg.open(head.type, head.params);
+    b->streams = static_cast<std::int64_t>(recs.size());
+    for (std::size_t r = 0; r < recs.size(); ++r) {
+      flow::receiver<Envelope>& chain = make_chain(r == 0);
+      const std::size_t n_src = recs[r].sources.size();
+      b->mergers.push_back(std::make_unique<StreamMerger>(r + 1, recs[r], n_src));
+      StreamMerger* merger = b->mergers.back().get();
+      auto merge = std::make_unique<MergeNode>(b->g, flow::serial, [merger](const SourceItem& it, MergeNode::output_ports_type& p) {
+        if (it.end) merger->end(it.source);
+        else merger->push(it.source, it.env);
+        Envelope e;
+        while (merger->pop(e)) std::get<0>(p).try_put(std::move(e));
+      });
+      for (std::size_t i = 0; i < n_src; ++i) {
+        add_source(*b, std::move(recs[r].sources[i]), i, opt.in_flight_per_file);
+        flow::make_edge(*b->limiters.back(), *merge);
+      }
+      flow::make_edge(std::get<0>(merge->output_ports()), chain);
+      if (n_src == 0) {
+        // Nothing to read: the stream is just its header and end.
+        Envelope e;
+        while (merger->pop(e)) chain.try_put(e);
+      }
+      b->merges.push_back(std::move(merge));
+    }
+  }
+  {
+    Progress progress(b->counters, b->streams, opt.progress_interval_s);
+    for (auto& in : b->inputs) in->activate();
+    b->g.wait_for_all();
+    // End of the run: finish nodes upstream first, letting each one's output drain.
+    for (std::size_t c = 0; c < b->chains.size(); ++c)
+      for (std::size_t i = 0; i < b->chains[c].size(); ++i) {
+        NodeRunner& r = *b->chains[c][i];
+        MFNode& n = *b->chain_nodes[c][i];
+        r.ports = &n.output_ports();
+        finish_safely(*r.node, r.emitter);
+        b->g.wait_for_all();
+      }
+    for (std::size_t i = 0; i < b->shared.size(); ++i) {
+      NodeRunner& r = *b->shared[i];
+      r.ports = &b->shared_nodes[i]->output_ports();
+      finish_safely(*r.node, r.emitter);
+      b->g.wait_for_all();
+    }
+  }
+  double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  RunStats stats = stats_of(b->counters, b->streams, secs);
+  return stats;
+}
+
+}  // namespace pr

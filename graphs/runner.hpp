@@ -1,0 +1,50 @@
+#pragma once
+// Builds a oneTBB flow graph from a GraphSpec and runs it:
+//
+//   per recording:  file input_node → limiter ┐
+//                   file input_node → limiter ┼→ merge (serial) → per-stream nodes (serial) ┐
+//                   ...                       ┘                                              │
+//   per recording:  ...                                                                      ┼→ shared nodes → tally
+//
+// Each file's limiter bounds how many of its envelopes are alive anywhere in the graph (an
+// envelope's flow token releases the limiter when the last copy is destroyed), so a fast reader
+// never fills memory: back-pressure reaches the file. Per-stream nodes are instantiated once per
+// recording; shared nodes (writers, zmq_sink) once. Node exceptions become ErrorReport envelopes
+// (nodes/pipeline.hpp); the graph always reaches wait_for_all before anything is destroyed.
+#include <atomic>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "graphs/graph_spec.hpp"
+#include "messages/envelope.hpp"
+
+namespace pr {
+
+struct RunOptions {
+  int threads = 0;                // 0 = all cores (tbb::global_control)
+  std::size_t in_flight_per_file = 16;
+  double progress_interval_s = 0; // > 0: progress on stderr (a bar on a terminal, else log lines)
+  bool sequential = false;        // run on the calling thread without TBB (the "bare" runner)
+};
+
+struct RunStats {
+  std::int64_t recordings = 0;
+  std::int64_t envelopes = 0;                    // envelopes read from sources
+  std::map<std::string, std::int64_t> samples;   // by payload kind, as read
+  std::map<std::string, std::int64_t> emitted;   // by payload kind, reaching the end of the graph
+  std::int64_t errors = 0;                       // ErrorReports seen at the end of the graph
+  std::int64_t fatal_errors = 0;
+  std::int64_t sequences = 0, discarded = 0;
+  double seconds = 0;
+};
+
+/// Builds and runs the graph to completion. Throws ConfigError for an invalid graph (naming the
+/// element) before anything runs.
+RunStats run_graph(const GraphSpec& spec, const RunOptions& options = {});
+
+/// Number of samples an envelope carries (1 for non-batch payloads).
+std::int64_t sample_count(const Envelope& e);
+
+}  // namespace pr

@@ -1,0 +1,77 @@
+#pragma once
+// dataset_writer — writes the curated dataset folder (shared by all streams of a graph).
+//
+// Input:  StreamInfo, Sequence, Discard, ErrorReport, EndOfStream; other messages are ignored.
+// Output: nothing downstream; on finish, the folder `out`:
+//   index.json         {"sequences": [...], "discarded": {reason: count}, "recordings": [...], ...}
+//   joints/<id>.npy    (N,22,3) float32, frames s..e, Y-up metres (numpy-loadable)
+//   context/<id>.npy   (2,22,3) float32, frames s−1 and e+1 (initial velocity, features)
+//   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason
+//   stats.json         the paper's Table 1 per dataset (mean ± std), also printed
+// Everything is written into `out`.partial-<pid> and renamed into place at the end, so `out` is
+// never half-written; an earlier `out` is replaced only when the new one is complete.
+// Splits: per dataset, recordings sorted by id, shuffled with split_seed, the first
+// round(train_fraction·n) are train; every sequence takes its recording's side.
+//
+// Parameters: out (required), split_seed = 0, train_fraction = 0.7, print = true
+#include <map>
+#include <string>
+#include <vector>
+
+#include "nodes/node.hpp"
+
+namespace pr {
+
+struct SequenceStats {
+  double duration_s = 0, prime_gap_s = 0, body_movement_m = 0, hand_movement_m = 0;
+};
+
+/// Table-1 quantities of one sequence (curation.md §9); joints are frames s−1..e+1.
+SequenceStats sequence_stats(const Sequence& s);
+
+/// Seeded 70/30 assignment of sorted recording ids: returns id → "train"/"test".
+std::map<std::string, std::string> split_recordings(std::vector<std::string> ids, std::uint64_t seed,
+                                                    double train_fraction);
+
+class DatasetWriter : public Node {
+ public:
+  explicit DatasetWriter(const Params& p);
+  ~DatasetWriter() override;
+  std::string type() const override { return "dataset_writer"; }
+  Placement placement() const override { return Placement::kShared; }
+  void process(const Envelope& in, Emitter& out) override;
+  void finish(Emitter& out) override;
+
+  /// The statistics table printed at the end (Markdown).
+  const std::string& table() const { return table_; }
+  const std::string& out_dir() const { return out_; }
+
+ private:
+  struct Entry {
+    Sequence seq;  // joints dropped after writing
+    SequenceStats stats;
+  };
+  struct RecordingInfo {
+    std::string dataset, recording, source;
+    std::map<std::string, std::int64_t> counters;
+    bool ended = false;
+  };
+
+  void ensure_staging();
+
+  std::string out_, staging_;
+  std::uint64_t seed_;
+  double train_fraction_;
+  bool print_;
+  bool staged_ = false, finished_ = false;
+  std::map<std::string, Entry> entries_;  // by id: sorted output
+  std::map<std::string, std::int64_t> discarded_;
+  std::map<std::string, std::map<std::string, std::int64_t>> discarded_by_dataset_;
+  std::string discarded_csv_;
+  std::map<std::uint64_t, RecordingInfo> recordings_;
+  std::vector<ErrorReport> errors_;
+  std::int64_t error_count_ = 0;
+  std::string table_;
+};
+
+}  // namespace pr

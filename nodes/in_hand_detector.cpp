@@ -1,0 +1,260 @@
+#include "nodes/in_hand_detector.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+
+namespace pr {
+
+InHandDetector::InHandDetector(const Params& p)
+    : hand_threshold_(p.real("hand_threshold_m", 0.15)),
+      speed_threshold_(p.real("speed_threshold", 0.05)),
+      angular_threshold_(p.real("angular_threshold", 0.3)),
+      box_distance_(p.str("distance", "center") == "box"),
+      search_(s_to_ns(p.real("search_s", 1.0))),
+      hands_mode_(p.str("hands", "auto")) {
+  std::string d = p.str("distance", "center");
+  if (d != "center" && d != "box") throw ConfigError("in_hand_detector: distance must be center or box");
+  if (hands_mode_ != "auto" && hands_mode_ != "body" && hands_mode_ != "hands")
+    throw ConfigError("in_hand_detector: hands must be auto, body or hands");
+  p.check_all_used(type());
+}
+
+Target InHandDetector::target_of(const Track& tr, const Pose& pose) const {
+  if (!tr.info.has_box) return Target::point(pose.t);
+  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+  for (int c = 0; c < 8; ++c) {
+    Vec3 corner((c & 1) ? tr.info.box_max.x() : tr.info.box_min.x(), (c & 2) ? tr.info.box_max.y() : tr.info.box_min.y(),
+                (c & 4) ? tr.info.box_max.z() : tr.info.box_min.z());
+    Vec3 w = pose.apply(corner);
+    lo = lo.cwiseMin(w);
+    hi = hi.cwiseMax(w);
+  }
+  return Target::box(lo, hi);
+}
+
+// 1/0 when decidable, -1 while hands have not reached the frame's time yet.
+int InHandDetector::near_at(const State& s, const Track& tr, const Frame& f) const {
+  if (!s.hands_possible) return 0;
+  if (s.hand_watermark == kNoTime || s.hand_watermark < f.t) return -1;
+  // The hand sample nearest in time (within 0.1 s) stands for the hand at this frame.
+  auto it = std::lower_bound(s.hands.begin(), s.hands.end(), f.t,
+                             [](const HandPoints& h, TimeNs t) { return h.t < t; });
+  const HandPoints* best = nullptr;
+  TimeNs best_dt = 100'000'000;
+  for (auto c : {it, it == s.hands.begin() ? it : it - 1}) {
+    if (c == s.hands.end()) continue;
+    TimeNs dt = std::llabs(c->t - f.t);
+    if (dt <= best_dt) { best = &*c; best_dt = dt; }
+  }
+  if (!best) return 0;
+  const Target box = target_of(tr, f.pose);
+  for (const Vec3& p : best->points) {
+    double d;
+    if (box_distance_ && box.has_box) d = (p - p.cwiseMax(box.min).cwiseMin(box.max)).norm();
+    else d = (p - f.pose.t).norm();
+    if (d < hand_threshold_) return 1;
+  }
+  return 0;
+}
+
+void InHandDetector::add_hands(State& s, HandPoints h) {
+  if (s.hand_watermark != kNoTime && h.t <= s.hand_watermark) return;
+  s.hand_watermark = h.t;
+  s.hands.push_back(std::move(h));
+}
+
+void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector<Event>& events) {
+  const std::size_t end = tr.base + tr.frames.size();
+  // Motion state from the centred 5-frame average of the raw speeds.
+  while (tr.smoothed < end) {
+    std::size_t i = tr.smoothed;
+    if (i + 2 >= end && !at_end) break;
+    double sp = 0, an = 0;
+    int n = 0;
+    for (std::size_t k = (i >= tr.base + 2 ? i - 2 : tr.base); k <= std::min(i + 2, end - 1); ++k) {
+      if (k == tr.base && tr.base == 0) continue;  // the first frame has no speed
+      sp += frame(tr, k).speed;
+      an += frame(tr, k).ang_speed;
+      ++n;
+    }
+    int moving = n > 0 && (sp / n > speed_threshold_ || an / n > angular_threshold_) ? 1 : 0;
+    frame(tr, i).moving = moving;
+    if (tr.last_state >= 0 && moving != tr.last_state) {
+      // Refine to the raw boundary near the smoothed transition.
+      std::size_t lo = i >= tr.base + 2 ? i - 2 : tr.base;
+      std::size_t hi = std::min(i + 2, end - 1);
+      if (moving == 1) {
+        std::size_t m = i;
+        for (std::size_t k = std::max(lo, tr.base + 1); k <= hi; ++k)
+          if (frame(tr, k).speed > speed_threshold_ || frame(tr, k).ang_speed > angular_threshold_) { m = k; break; }
+        tr.candidates.push_back({Action::kPick, m > tr.base ? m - 1 : m});
+      } else {
+        std::size_t f = i;
+        for (std::size_t k = lo; k <= hi; ++k) {
+          bool still = true;
+          for (std::size_t j = k + 1; j <= std::min(k + 2, end - 1); ++j)
+            if (frame(tr, j).speed > speed_threshold_ || frame(tr, j).ang_speed > angular_threshold_) still = false;
+          if (still) { f = k; break; }
+        }
+        tr.candidates.push_back({Action::kPut, f});
+      }
+    }
+    tr.last_state = moving;
+    ++tr.smoothed;
+  }
+  // Hand proximity, and the in-hand segment boundaries it implies.
+  while (tr.neared < end) {
+    Frame& f = frame(tr, tr.neared);
+    int n = near_at(s, tr, f);
+    if (n < 0) {
+      // Hands may lag the objects a little; a hand stream that stopped must not hold frames forever.
+      if (!at_end && tr.frames.back().t - f.t < 5 * search_) break;
+      n = 0;
+    }
+    f.near = n;
+    if (n == 1 && tr.last_near != 1) tr.onsets.push_back(f.t);
+    if (n == 0 && tr.last_near == 1) tr.offsets.push_back(f.t);
+    tr.last_near = n;
+    ++tr.neared;
+  }
+  // A candidate is decided once proximity is known up to t_e + search (or the stream ended).
+  const TimeNs known_until = tr.neared > tr.base ? frame(tr, tr.neared - 1).t : kNoTime;
+  std::vector<Candidate> keep;
+  for (const auto& c : tr.candidates) {
+    const Frame& f = frame(tr, c.frame);
+    if (!at_end && (known_until == kNoTime || known_until < f.t + search_)) {
+      keep.push_back(c);
+      continue;
+    }
+    const auto& marks = c.action == Action::kPick ? tr.onsets : tr.offsets;
+    bool confirmed = std::any_of(marks.begin(), marks.end(),
+                                 [&](TimeNs t) { return std::llabs(t - f.t) <= search_; });
+    if (!confirmed) continue;
+    Event e;
+    e.t_event = f.t;
+    e.action = c.action;
+    e.object_uid = tr.info.uid;
+    e.object = tr.info.name.empty() ? std::to_string(tr.info.uid) : tr.info.name;
+    e.key = fmt::format("{}@{}", tr.info.uid, f.t);
+    e.target = target_of(tr, f.pose);
+    e.source = type();
+    events.push_back(std::move(e));
+    (c.action == Action::kPick ? s.picks : s.puts)++;
+  }
+  tr.candidates = std::move(keep);
+  // Keep only what pending decisions and the smoother still need.
+  TimeNs horizon = known_until == kNoTime ? kNoTime : known_until - 3 * search_;
+  while (tr.frames.size() > 8 && horizon != kNoTime && tr.frames.front().t < horizon &&
+         tr.base + 4 < tr.smoothed && tr.base + 1 < tr.neared &&
+         std::all_of(tr.candidates.begin(), tr.candidates.end(), [&](const Candidate& c) { return c.frame > tr.base; })) {
+    tr.frames.pop_front();
+    ++tr.base;
+  }
+  auto old = [&](TimeNs t) { return horizon != kNoTime && t < horizon - search_; };
+  tr.onsets.erase(std::remove_if(tr.onsets.begin(), tr.onsets.end(), old), tr.onsets.end());
+  tr.offsets.erase(std::remove_if(tr.offsets.begin(), tr.offsets.end(), old), tr.offsets.end());
+}
+
+void InHandDetector::advance(StreamId sid, State& s, bool at_end, Emitter& out) {
+  std::vector<Event> events;
+  for (auto& [uid, tr] : s.tracks) advance_track(s, tr, at_end, events);
+  if (!s.hands.empty()) {
+    TimeNs oldest_needed = s.hand_watermark;
+    for (const auto& [uid, tr] : s.tracks)
+      if (tr.neared < tr.base + tr.frames.size())
+        oldest_needed = std::min(oldest_needed, tr.frames[tr.neared - tr.base].t);
+    while (s.hands.size() > 2 && s.hands[1].t < oldest_needed - 200'000'000) s.hands.pop_front();
+  }
+  if (events.empty()) return;
+  std::sort(events.begin(), events.end(), [](const Event& a, const Event& b) {
+    return a.t_event != b.t_event ? a.t_event < b.t_event : a.key < b.key;
+  });
+  TimeNs t0 = events.front().t_event;
+  out.emit(sid, t0, EventBatch{std::move(events)});
+}
+
+void InHandDetector::process(const Envelope& in, Emitter& out) {
+  const StreamId sid = in.header.stream;
+  switch (in.type()) {
+    case MsgType::kStreamInfo: {
+      State& s = streams_[sid];
+      s = State{};
+      const auto* info = in.get<StreamInfo>();
+      s.use_body = hands_mode_ == "body" || (hands_mode_ == "auto" && info->has_body);
+      s.hands_possible = s.use_body ? info->has_body : info->has_hands;
+      out.emit(in);
+      return;
+    }
+    case MsgType::kObjectInfo: {
+      State& s = streams_[sid];
+      for (const auto& o : in.get<ObjectInfoBatch>()->objects) s.infos[o.uid] = o;
+      out.emit(in);
+      return;
+    }
+    case MsgType::kObjectState: {
+      State& s = streams_[sid];
+      out.emit(in);
+      for (const auto& o : in.get<ObjectStateBatch>()->samples) {
+        auto info = s.infos.find(o.uid);
+        if (info != s.infos.end() && !info->second.is_dynamic) continue;  // static objects never move
+        Track& tr = s.tracks[o.uid];
+        if (tr.frames.empty() && tr.base == 0) {
+          // An object the catalogue does not list is taken as dynamic, without a box.
+          if (info != s.infos.end()) tr.info = info->second;
+          else tr.info = ObjectInfo{o.uid, std::to_string(o.uid), "", true, false, Vec3::Zero(), Vec3::Zero()};
+        }
+        Frame f{o.t, o.world_T_object};
+        if (!tr.frames.empty()) {
+          const Frame& prev = tr.frames.back();
+          if (o.t <= prev.t) continue;
+          double dt = ns_to_s(o.t - prev.t);
+          f.speed = (f.pose.t - prev.pose.t).norm() / dt;
+          f.ang_speed = f.pose.q.angularDistance(prev.pose.q) / dt;
+        }
+        tr.frames.push_back(f);
+      }
+      advance(sid, s, false, out);
+      return;
+    }
+    case MsgType::kBody: {
+      State& s = streams_[sid];
+      out.emit(in);
+      if (!s.use_body) return;
+      for (const auto& b : in.get<BodyBatch>()->samples) add_hands(s, {b.t, {b.joints[20], b.joints[21]}});
+      advance(sid, s, false, out);
+      return;
+    }
+    case MsgType::kHand: {
+      State& s = streams_[sid];
+      out.emit(in);
+      const auto* hb = in.get<HandBatch>();
+      if (s.use_body || hb->samples.empty() || hb->samples.front().in_device_frame) return;
+      for (const auto& h : hb->samples) {
+        HandPoints hp{h.t, {}};
+        if (h.left_valid) hp.points.insert(hp.points.end(), {h.left_wrist, h.left_palm});
+        if (h.right_valid) hp.points.insert(hp.points.end(), {h.right_wrist, h.right_palm});
+        add_hands(s, std::move(hp));
+      }
+      advance(sid, s, false, out);
+      return;
+    }
+    case MsgType::kEndOfStream: {
+      EndOfStream eos = *in.get<EndOfStream>();
+      auto it = streams_.find(sid);
+      if (it != streams_.end()) {
+        advance(sid, it->second, true, out);
+        eos.counters["in_hand_detector.picks"] += it->second.picks;
+        eos.counters["in_hand_detector.puts"] += it->second.puts;
+        eos.counters["in_hand_detector.objects"] += static_cast<std::int64_t>(it->second.tracks.size());
+        streams_.erase(it);
+      }
+      out.emit(sid, in.header.t_capture, std::move(eos));
+      return;
+    }
+    default:
+      out.emit(in);
+  }
+}
+
+}  // namespace pr

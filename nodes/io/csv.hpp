@@ -1,0 +1,73 @@
+#pragma once
+// Streaming CSV reader for the recording formats: columns are found by header name, never by
+// position; every error names file:line. Reads through a fixed buffer, so memory does not grow
+// with the file.
+#include <cstdint>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace pr {
+
+/// A data error at a known place ("file.csv:12: column 'depth_m': not a number 'x'").
+class DataError : public std::runtime_error {
+ public:
+  DataError(std::string where, const std::string& what)
+      : std::runtime_error(where + ": " + what), where_(std::move(where)) {}
+  const std::string& where() const { return where_; }
+
+ private:
+  std::string where_;
+};
+
+class CsvReader {
+ public:
+  /// Opens the file and reads its header line. Throws DataError if unreadable or empty.
+  explicit CsvReader(std::string path);
+  ~CsvReader();
+  CsvReader(const CsvReader&) = delete;
+  CsvReader& operator=(const CsvReader&) = delete;
+
+  const std::string& path() const { return path_; }
+  const std::vector<std::string>& header() const { return header_; }
+  int column(std::string_view name) const;   // -1 if absent
+  int require(std::string_view name) const;  // throws DataError naming file:1
+  bool has(std::string_view name) const { return column(name) >= 0; }
+
+  /// Advances to the next non-empty row. Returns false at end of file.
+  /// A row with the wrong number of fields throws DataError (the reader stays usable).
+  bool next();
+  std::size_t line() const { return line_; }
+  std::string where() const;
+
+  std::string_view field(int col) const;
+  bool empty(int col) const { return field(col).empty(); }
+  double real(int col) const;              // finite number, else DataError
+  double real_or(int col, double def) const;  // empty field -> def
+  std::int64_t integer(int col) const;
+  std::uint64_t uinteger(int col) const;
+
+ private:
+  bool read_line(std::string_view& line);
+  void split(std::string_view line);
+  [[noreturn]] void bad(int col, std::string_view what) const;
+
+  std::string path_;
+  std::FILE* file_ = nullptr;
+  std::vector<char> buf_;
+  std::size_t begin_ = 0, end_ = 0;
+  bool eof_ = false;
+  std::string carry_;  // a line that crosses the buffer boundary
+  std::size_t line_ = 0;
+  std::vector<std::string> header_;
+  std::vector<std::string_view> fields_;
+};
+
+/// Parses a number in full ("1.5e-3", "-2"); false if anything is left over or it is not finite.
+bool parse_double(std::string_view s, double& out);
+bool parse_int64(std::string_view s, std::int64_t& out);
+bool parse_uint64(std::string_view s, std::uint64_t& out);
+
+}  // namespace pr

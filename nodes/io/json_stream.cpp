@@ -1,0 +1,221 @@
+#include "nodes/io/json_stream.hpp"
+
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <fmt/format.h>
+
+namespace pr {
+
+JsonArrayStream::JsonArrayStream(std::string path, std::string key)
+    : path_(std::move(path)), key_(std::move(key)) {
+  file_ = std::fopen(path_.c_str(), "rb");
+  if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
+  skip_ws();
+  if (get() != '{') throw DataError(fmt::format("{}:{}", path_, line_), "expected a JSON object");
+  prefix_ = "{";
+  for (;;) {
+    skip_ws();
+    int c = get();
+    if (c == '}') throw DataError(path_, fmt::format("no top-level key '{}'", key_));
+    if (c == ',') { prefix_ += ','; continue; }
+    if (c != '"') throw DataError(fmt::format("{}:{}", path_, line_), "expected a key");
+    std::string k;
+    for (;;) {
+      c = get();
+      if (c == EOF) truncated("a key");
+      if (c == '\\') { k += static_cast<char>(c); c = get(); if (c == EOF) truncated("a key"); k += static_cast<char>(c); continue; }
+      if (c == '"') break;
+      k += static_cast<char>(c);
+    }
+    skip_ws();
+    if (get() != ':') throw DataError(fmt::format("{}:{}", path_, line_), "expected ':' after a key");
+    skip_ws();
+    if (k == key_) {
+      if (get() != '[') throw DataError(fmt::format("{}:{}", path_, line_), fmt::format("'{}' is not an array", key_));
+      return;
+    }
+    prefix_ += '"' + k + "\":";
+    read_value(&prefix_);
+  }
+}
+
+JsonArrayStream::~JsonArrayStream() {
+  if (file_) std::fclose(file_);
+}
+
+int JsonArrayStream::get() {
+  if (pending_ >= 0) { int c = pending_; pending_ = -1; return c; }
+  if (pos_ >= buf_.size()) {
+    buf_.resize(1 << 20);
+    std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
+    buf_.resize(n);
+    pos_ = 0;
+    if (n == 0) return EOF;
+  }
+  char c = buf_[pos_++];
+  if (c == '\n') ++line_;
+  return static_cast<unsigned char>(c);
+}
+
+void JsonArrayStream::truncated(const char* inside) {
+  throw DataError(fmt::format("{}:{}", path_, line_), fmt::format("truncated JSON (end of file inside {})", inside));
+}
+
+void JsonArrayStream::skip_ws() {
+  for (;;) {
+    int c = get();
+    if (c == ' ' || c == '\n' || c == '\r' || c == '\t') continue;
+    pending_ = c;
+    return;
+  }
+}
+
+void JsonArrayStream::read_value(std::string* out) {
+  int depth = 0;
+  bool in_string = false;
+  for (;;) {
+    int c = get();
+    if (c == EOF) truncated(depth > 0 || in_string ? "a value" : "the top-level object");
+    if (in_string) {
+      if (out) *out += static_cast<char>(c);
+      if (c == '\\') {
+        int d = get();
+        if (d == EOF) truncated("a string");
+        if (out) *out += static_cast<char>(d);
+      } else if (c == '"') {
+        in_string = false;
+        if (depth == 0) return;
+      }
+      continue;
+    }
+    if (depth == 0 && (c == ',' || c == '}' || c == ']')) {
+      pending_ = c;
+      return;
+    }
+    if (out) *out += static_cast<char>(c);
+    if (c == '"') in_string = true;
+    else if (c == '{' || c == '[') ++depth;
+    else if (c == '}' || c == ']') {
+      if (--depth == 0) return;
+    }
+  }
+}
+
+bool JsonArrayStream::next(std::string& element, std::size_t& line) {
+  if (done_) return false;
+  skip_ws();
+  int c = get();
+  if (c == ',') { skip_ws(); c = get(); }
+  if (c == EOF) truncated(("the array '" + key_ + "'").c_str());
+  if (c == ']') { done_ = true; return false; }
+  pending_ = c;
+  line = line_;
+  element.clear();
+  read_value(&element);
+  return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+void JsonCursor::fail(const std::string& what) const {
+  throw DataError(where_, fmt::format("{} (at byte {})", what, i_));
+}
+
+void JsonCursor::ws() {
+  while (i_ < s_.size() && (s_[i_] == ' ' || s_[i_] == '\n' || s_[i_] == '\r' || s_[i_] == '\t')) ++i_;
+}
+bool JsonCursor::at_end() { ws(); return i_ >= s_.size(); }
+char JsonCursor::peek() {
+  ws();
+  if (i_ >= s_.size()) fail("unexpected end of JSON");
+  return s_[i_];
+}
+void JsonCursor::expect(char c) {
+  if (peek() != c) fail(fmt::format("expected '{}', got '{}'", c, s_[i_]));
+  ++i_;
+}
+bool JsonCursor::consume(char c) {
+  ws();
+  if (i_ < s_.size() && s_[i_] == c) { ++i_; return true; }
+  return false;
+}
+std::string_view JsonCursor::key() {
+  expect('"');
+  std::size_t start = i_;
+  while (i_ < s_.size() && s_[i_] != '"') {
+    if (s_[i_] == '\\') ++i_;
+    ++i_;
+  }
+  if (i_ >= s_.size()) fail("unterminated string");
+  auto k = s_.substr(start, i_ - start);
+  ++i_;
+  expect(':');
+  return k;
+}
+std::string JsonCursor::string_value() {
+  expect('"');
+  std::string out;
+  while (i_ < s_.size() && s_[i_] != '"') {
+    char c = s_[i_++];
+    if (c == '\\' && i_ < s_.size()) {
+      char e = s_[i_++];
+      switch (e) {
+        case 'n': out += '\n'; break;
+        case 't': out += '\t'; break;
+        case 'r': out += '\r'; break;
+        case 'b': out += '\b'; break;
+        case 'f': out += '\f'; break;
+        case 'u': out += '?'; i_ = std::min(i_ + 4, s_.size()); break;  // not needed by our formats
+        default: out += e;
+      }
+    } else {
+      out += c;
+    }
+  }
+  if (i_ >= s_.size()) fail("unterminated string");
+  ++i_;
+  return out;
+}
+double JsonCursor::number() {
+  ws();
+  double v = 0;
+  auto [p, ec] = std::from_chars(s_.data() + i_, s_.data() + s_.size(), v);
+  if (ec != std::errc()) fail("expected a number");
+  if (!std::isfinite(v)) fail("number is not finite");
+  i_ = p - s_.data();
+  return v;
+}
+std::int64_t JsonCursor::integer() {
+  ws();
+  std::int64_t v = 0;
+  auto [p, ec] = std::from_chars(s_.data() + i_, s_.data() + s_.size(), v);
+  if (ec != std::errc()) fail("expected an integer");
+  if (p < s_.data() + s_.size() && (*p == '.' || *p == 'e' || *p == 'E')) {
+    double d = number();  // integral value written as a float
+    if (d != std::floor(d)) fail("expected an integer");
+    return static_cast<std::int64_t>(d);
+  }
+  i_ = p - s_.data();
+  return v;
+}
+bool JsonCursor::is_null() {
+  ws();
+  if (s_.substr(i_, 4) == "null") { i_ += 4; return true; }
+  return false;
+}
+void JsonCursor::skip() {
+  char c = peek();
+  if (c == '{') { object([&](std::string_view) { skip(); }); return; }
+  if (c == '[') { array([&](std::size_t) { skip(); }); return; }
+  if (c == '"') { string_value(); return; }
+  if (s_.substr(i_, 4) == "true" || s_.substr(i_, 4) == "null") { i_ += 4; return; }
+  if (s_.substr(i_, 5) == "false") { i_ += 5; return; }
+  double v;
+  auto [p, ec] = std::from_chars(s_.data() + i_, s_.data() + s_.size(), v);
+  if (ec != std::errc()) fail("unexpected character");
+  i_ = p - s_.data();
+}
+
+}  // namespace pr

@@ -1,0 +1,125 @@
+#include "nodes/prime_detector.hpp"
+
+#include <algorithm>
+
+#include "nodes/algo/intersect.hpp"
+
+namespace pr {
+
+PrimeDetector::PrimeDetector(const Params& p)
+    : window_(s_to_ns(p.real("window_s", 10.0))),
+      margin_(s_to_ns(p.real("margin_s", 5.0))),
+      near_miss_m_(p.real("near_miss_m", 0.05)),
+      use_annotated_(p.flag("use_annotated", true)) {
+  p.check_all_used(type());
+}
+
+void PrimeDetector::discard(StreamId sid, State& s, const Event& e, const char* reason, Emitter& out) {
+  out.emit(sid, e.t_event, Discard{e, type(), reason});
+}
+
+void PrimeDetector::answer(StreamId sid, State& s, const Event& e, Emitter& out) {
+  if (use_annotated_ && e.annotated_unprimed) return discard(sid, s, e, "not primed (annotation)", out);
+  if (use_annotated_ && e.annotated_prime != kNoTime) {
+    ++s.primed;
+    out.emit(sid, e.t_event, Prime{e, e.annotated_prime, "annotated", 0.0});
+    return;
+  }
+  const TimeNs start = e.window_start != kNoTime ? std::max(e.window_start, e.t_event - window_) : e.t_event - window_;
+  if (s.pruned_before != kNoTime && start < s.pruned_before)
+    return discard(sid, s, e, "window no longer in history", out);
+  auto first = std::lower_bound(s.rays.begin(), s.rays.end(), start,
+                                [](const GazeRay& r, TimeNs t) { return r.t < t; });
+  bool any = false;
+  for (auto it = first; it != s.rays.end() && it->t <= e.t_event; ++it) {
+    any = true;
+    IntersectResult r = intersect(it->origin, it->dir, e.target, near_miss_m_);
+    if (r.primed()) {
+      ++s.primed;
+      if (r.hit) ++s.hits;
+      else ++s.near_misses;
+      out.emit(sid, e.t_event, Prime{e, it->t, r.hit ? "hit" : "near_miss", r.hit ? 0.0 : r.delta});
+      return;
+    }
+  }
+  discard(sid, s, e, any ? "not primed" : "no gaze in window", out);
+}
+
+void PrimeDetector::answer_ready(StreamId sid, State& s, Emitter& out, bool at_end) {
+  // Events are answered in t_e order once rays up to t_e are in (or at the end of the stream).
+  std::sort(s.waiting.begin(), s.waiting.end(), [](const Event& a, const Event& b) {
+    return a.t_event != b.t_event ? a.t_event < b.t_event : a.key < b.key;
+  });
+  std::size_t done = 0;
+  for (; done < s.waiting.size(); ++done) {
+    if (!at_end && (s.newest == kNoTime || s.waiting[done].t_event > s.newest)) break;
+    answer(sid, s, s.waiting[done], out);
+  }
+  s.waiting.erase(s.waiting.begin(), s.waiting.begin() + static_cast<std::ptrdiff_t>(done));
+}
+
+void PrimeDetector::prune(State& s) {
+  if (s.newest == kNoTime) return;
+  TimeNs keep_from = s.newest - window_ - margin_;
+  for (const auto& e : s.waiting) keep_from = std::min(keep_from, e.t_event - window_);
+  while (!s.rays.empty() && s.rays.front().t < keep_from) {
+    s.rays.pop_front();
+    s.pruned_before = keep_from;
+  }
+}
+
+void PrimeDetector::process(const Envelope& in, Emitter& out) {
+  const StreamId sid = in.header.stream;
+  switch (in.type()) {
+    case MsgType::kStreamInfo: {
+      State& s = streams_[sid];
+      s = State{};
+      s.has_gaze = in.get<StreamInfo>()->has_gaze;
+      out.emit(in);
+      return;
+    }
+    case MsgType::kGazeRay: {
+      State& s = streams_[sid];
+      out.emit(in);
+      for (const auto& r : in.get<GazeRayBatch>()->samples) {
+        if (s.newest != kNoTime && r.t <= s.newest) continue;
+        s.rays.push_back(r);
+        s.newest = r.t;
+      }
+      answer_ready(sid, s, out, false);
+      prune(s);
+      return;
+    }
+    case MsgType::kEvent: {
+      State& s = streams_[sid];
+      for (const auto& e : in.get<EventBatch>()->events) {
+        ++s.events;
+        if (!e.has_location) discard(sid, s, e, "no location", out);
+        else if (!s.has_gaze && !(use_annotated_ && (e.annotated_prime != kNoTime || e.annotated_unprimed)))
+          discard(sid, s, e, "no gaze", out);
+        else s.waiting.push_back(e);
+      }
+      answer_ready(sid, s, out, false);
+      return;
+    }
+    case MsgType::kEndOfStream: {
+      EndOfStream eos = *in.get<EndOfStream>();
+      auto it = streams_.find(sid);
+      if (it != streams_.end()) {
+        State& s = it->second;
+        answer_ready(sid, s, out, true);
+        eos.counters["prime_detector.events"] += s.events;
+        eos.counters["prime_detector.primed"] += s.primed;
+        eos.counters["prime_detector.hits"] += s.hits;
+        eos.counters["prime_detector.near_misses"] += s.near_misses;
+        streams_.erase(it);
+      }
+      out.emit(sid, in.header.t_capture, std::move(eos));
+      return;
+    }
+    default:
+      out.emit(in);
+  }
+}
+
+}  // namespace pr

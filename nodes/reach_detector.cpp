@@ -1,0 +1,176 @@
+#include "nodes/reach_detector.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+namespace pr {
+namespace {
+
+constexpr int kPelvis = 0, kLeftWrist = 20, kRightWrist = 21;
+constexpr const char* kSide[2] = {"left", "right"};
+constexpr const char* kObject[2] = {"left_wrist_target", "right_wrist_target"};
+
+}  // namespace
+
+ReachDetector::ReachDetector(const Params& p) {
+  cfg_.reach_speed = p.real("reach_speed", cfg_.reach_speed);
+  cfg_.rest_speed = p.real("rest_speed", cfg_.rest_speed);
+  cfg_.rest_hold_s = p.real("rest_hold_s", cfg_.rest_hold_s);
+  cfg_.min_reach_m = p.real("min_reach_m", cfg_.min_reach_m);
+  cfg_.min_body_dist_m = p.real("min_body_dist_m", cfg_.min_body_dist_m);
+  cfg_.above_pelvis_m = p.real("above_pelvis_m", cfg_.above_pelvis_m);
+  cfg_.debounce_s = p.real("debounce_s", cfg_.debounce_s);
+  cfg_.smooth_frames = static_cast<int>(p.integer("smooth_frames", cfg_.smooth_frames));
+  cfg_.max_gap_s = p.real("max_gap_s", cfg_.max_gap_s);
+  p.check_all_used("reach_detector");
+
+  auto bad = [](const std::string& what) { return ConfigError("reach_detector: " + what); };
+  if (cfg_.rest_speed <= 0) throw bad(fmt::format("rest_speed={} must be positive", cfg_.rest_speed));
+  if (cfg_.reach_speed <= cfg_.rest_speed)
+    throw bad(fmt::format("reach_speed={} must exceed rest_speed={}", cfg_.reach_speed, cfg_.rest_speed));
+  if (cfg_.rest_hold_s < 0 || cfg_.min_reach_m < 0 || cfg_.min_body_dist_m < 0 || cfg_.debounce_s < 0)
+    throw bad("rest_hold_s, min_reach_m, min_body_dist_m and debounce_s must not be negative");
+  if (cfg_.smooth_frames < 2 || cfg_.smooth_frames > 1000)
+    throw bad(fmt::format("smooth_frames={} must be in 2..1000", cfg_.smooth_frames));
+  if (cfg_.max_gap_s <= 0) throw bad(fmt::format("max_gap_s={} must be positive", cfg_.max_gap_s));
+  rest_hold_ns_ = s_to_ns(cfg_.rest_hold_s);
+  debounce_ns_ = s_to_ns(cfg_.debounce_s);
+  max_gap_ns_ = s_to_ns(cfg_.max_gap_s);
+}
+
+void ReachDetector::process(const Envelope& in, Emitter& out) {
+  const StreamId id = in.header.stream;
+  switch (in.type()) {
+    case MsgType::kStreamInfo: {
+      if (const auto* info = in.get<StreamInfo>()) streams_[id].up = info->world_up == 'z' ? 2 : 1;
+      out.emit(in);
+      return;
+    }
+    case MsgType::kBody: {
+      out.emit(in);
+      const auto* batch = in.get<BodyBatch>();
+      if (!batch) return;
+      Stream& s = streams_[id];
+      std::vector<Event> events;
+      for (const auto& b : batch->samples) add_sample(s, b, events);
+      if (events.empty()) return;
+      std::stable_sort(events.begin(), events.end(),
+                       [](const Event& a, const Event& b) { return a.t_event < b.t_event; });
+      TimeNs t0 = events.front().t_event;
+      out.emit(id, t0, EventBatch{std::move(events)});
+      return;
+    }
+    case MsgType::kEndOfStream: {
+      const auto* eos = in.get<EndOfStream>();
+      if (!eos) {
+        out.emit(in);
+        return;
+      }
+      EndOfStream copy = *eos;
+      auto it = streams_.find(id);
+      copy.counters["reach_detector.events"] = it == streams_.end() ? 0 : it->second.events;
+      if (it != streams_.end() && it->second.skipped > 0)
+        copy.counters["reach_detector.skipped_samples"] = it->second.skipped;
+      if (it != streams_.end()) streams_.erase(it);  // drops any unconfirmed rest
+      Envelope e = make_envelope(id, 0, in.header.t_capture, std::move(copy));
+      e.header.flags = in.header.flags;
+      e.header.t_emit = in.header.t_emit;
+      out.emit(std::move(e));
+      return;
+    }
+    default:
+      out.emit(in);
+      return;
+  }
+}
+
+void ReachDetector::add_sample(Stream& s, const BodySample& b, std::vector<Event>& events) {
+  const Vec3& lw = b.joints[kLeftWrist];
+  const Vec3& rw = b.joints[kRightWrist];
+  const Vec3& pelvis = b.joints[kPelvis];
+  if ((s.last_t != kNoTime && b.t <= s.last_t) || !lw.allFinite() || !rw.allFinite() || !pelvis.allFinite()) {
+    ++s.skipped;  // speeds need strictly increasing times and real positions
+    return;
+  }
+  if (s.last_t != kNoTime && b.t - s.last_t > max_gap_ns_) {
+    // Never bridge a gap: restart both wrists (the debounce memory survives).
+    s.window.clear();
+    for (auto& w : s.wrists) {
+      TimeNs keep = w.last_event;
+      w = Wrist{};
+      w.last_event = keep;
+    }
+  }
+  s.last_t = b.t;
+  s.window.push_back({b.t, {lw, rw}, pelvis});
+  const auto n = static_cast<std::size_t>(cfg_.smooth_frames);
+  if (s.window.size() > n) s.window.pop_front();
+  if (s.window.size() < n) return;
+  const Sample& first = s.window.front();
+  const Sample& last = s.window.back();
+  const Sample& mid = s.window[n / 2];
+  double dt = ns_to_s(last.t - first.t);
+  for (int side = 0; side < 2; ++side) {
+    double speed = (last.wrist[side] - first.wrist[side]).norm() / dt;
+    update(s, side, mid.t, mid.wrist[side], mid.pelvis, speed, events);
+  }
+}
+
+void ReachDetector::update(Stream& s, int side, TimeNs t, const Vec3& p, const Vec3& pelvis, double speed,
+                           std::vector<Event>& events) {
+  Wrist& w = s.wrists[side];
+  switch (w.phase) {
+    case Phase::kIdle:
+      if (speed < cfg_.rest_speed || !w.has_start) {
+        w.start = p;
+        w.has_start = true;
+      }
+      if (speed > cfg_.reach_speed) w.phase = Phase::kMoving;
+      return;
+    case Phase::kMoving:
+      if (speed < cfg_.rest_speed) {
+        w.phase = Phase::kResting;
+        w.rest_t = t;
+        w.rest_p = p;
+        w.rest_pelvis = pelvis;
+      }
+      return;
+    case Phase::kResting:
+      break;
+  }
+  if (speed >= cfg_.rest_speed) {  // the rest did not hold: still the same movement
+    w.phase = Phase::kMoving;
+    return;
+  }
+  if (t - w.rest_t < rest_hold_ns_) return;
+
+  // Rest confirmed: accept or reject the reach, then wait for the next one from here.
+  w.phase = Phase::kIdle;
+  Vec3 rel = w.rest_p - w.rest_pelvis;
+  double above = rel[s.up];
+  rel[s.up] = 0;
+  bool away = rel.norm() >= cfg_.min_body_dist_m || above >= cfg_.above_pelvis_m;
+  bool far = (w.rest_p - w.start).norm() >= cfg_.min_reach_m;
+  bool debounced = w.last_event != kNoTime && w.rest_t - w.last_event < debounce_ns_;
+  w.start = p;
+  if (!away || !far || debounced) {
+    spdlog::debug("reach_detector: {} wrist rest at {} rejected (away {}, far {}, debounced {})", kSide[side],
+                  w.rest_t, away, far, debounced);
+    return;
+  }
+  Event e;
+  e.t_event = w.rest_t;
+  e.action = Action::kPick;
+  e.object = kObject[side];
+  e.key = fmt::format("{}@{}", kSide[side], w.rest_t);
+  e.target = Target::point(w.rest_p);
+  e.source = "reach";
+  e.has_location = true;
+  events.push_back(std::move(e));
+  w.last_event = w.rest_t;
+  ++s.events;
+}
+
+}  // namespace pr

@@ -1,0 +1,21 @@
+#pragma once
+#include <filesystem>
+#include <initializer_list>
+#include <string>
+
+namespace pr {
+
+/// The first of `candidates` (relative to `dir`) that exists, or "" if none does.
+inline std::string first_existing(const std::filesystem::path& dir, std::initializer_list<const char*> candidates) {
+  for (const char* c : candidates)
+    if (std::filesystem::exists(dir / c)) return (dir / c).string();
+  return {};
+}
+
+/// `name` if absolute, else relative to `dir`.
+inline std::string resolve(const std::filesystem::path& dir, const std::string& name) {
+  std::filesystem::path p(name);
+  return p.is_absolute() ? name : (dir / p).string();
+}
+
+}  // namespace pr

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Installs every Debian package primereach needs to build, test and run.
+# Nothing is downloaded at build or run time; this is the only install step.
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config
+  libtbb-dev                       # oneTBB flow graph
+  libzmq3-dev cppzmq-dev           # ZeroMQ + C++ binding
+  libeigen3-dev                    # geometry
+  libmsgpack-cxx-dev               # wire codec (header-only)
+  libtorch-dev                     # diffusion model (CPU)
+  libopenblas0-openmp              # fast BLAS for libtorch (reference BLAS is ~30x slower)
+  libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
+  libpng-dev zlib1g-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present" >&2
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+echo "install-deps: installing ${missing[*]}" >&2
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "install-deps: done" >&2

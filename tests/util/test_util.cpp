@@ -1,0 +1,53 @@
+#include "test_util.hpp"
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <unistd.h>
+
+#include "nodes/readers/stream_merger.hpp"
+
+namespace pr::test {
+
+std::string data_dir() {
+  if (const char* d = std::getenv("PRIMEREACH_DATA")) return d;
+  return PR_DATA_DIR;
+}
+
+bool has_data() { return std::filesystem::exists(data_dir() + "/README.md"); }
+
+std::string temp_dir(const std::string& name) {
+  auto base = std::filesystem::temp_directory_path() / ("primereach-test-" + std::to_string(::getpid()));
+  auto dir = base / name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+std::vector<Envelope> read_all(Recording& rec, StreamId stream) {
+  std::vector<Envelope> out;
+  read_recording_sequentially(stream, rec, [&](const Envelope& e) { out.push_back(e); });
+  return out;
+}
+
+std::vector<Envelope> run_nodes(const std::vector<Envelope>& in, std::vector<std::unique_ptr<Node>> nodes) {
+  SequentialPipeline p(std::move(nodes));
+  for (const auto& e : in) p.push(e);
+  p.finish();
+  return p.output();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path());
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace pr::test

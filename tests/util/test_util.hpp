@@ -1,0 +1,48 @@
+#pragma once
+// Helpers for node tests: read a recording, run nodes on hand-made envelopes, pick payloads.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "nodes/node.hpp"
+#include "nodes/pipeline.hpp"
+
+namespace pr::test {
+
+/// The bundled data path (PRIMEREACH_DATA, else ../shared/data as configured by CMake).
+std::string data_dir();
+bool has_data();
+/// A fresh empty folder under the build tree's temp area.
+std::string temp_dir(const std::string& name);
+
+/// All envelopes of a recording in merged stream order.
+std::vector<Envelope> read_all(Recording& rec, StreamId stream = 1);
+
+/// Runs envelopes through nodes in a line and returns what the last node emitted.
+std::vector<Envelope> run_nodes(const std::vector<Envelope>& in, std::vector<std::unique_ptr<Node>> nodes);
+
+template <class T>
+std::vector<const T*> payloads(const std::vector<Envelope>& envs) {
+  std::vector<const T*> out;
+  for (const auto& e : envs)
+    if (const T* p = e.get<T>()) out.push_back(p);
+  return out;
+}
+
+/// Flattens the samples of every batch of type Batch.
+template <class Batch>
+auto samples(const std::vector<Envelope>& envs) {
+  std::vector<typename decltype(Batch::samples)::value_type> out;
+  for (const auto* b : payloads<Batch>(envs)) out.insert(out.end(), b->samples.begin(), b->samples.end());
+  return out;
+}
+
+template <class T>
+Envelope env(T&& body, StreamId stream = 1, TimeNs t = 0) {
+  return make_envelope(stream, 0, t, std::forward<T>(body));
+}
+
+void write_text(const std::string& path, const std::string& text);
+std::string read_text(const std::string& path);
+
+}  // namespace pr::test
