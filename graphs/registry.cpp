@@ -4,6 +4,7 @@
 
 #include "nodes/adt_reader.hpp"
 #include "nodes/dataset_writer.hpp"
+#include "nodes/event_log.hpp"
 #include "nodes/gaze_csv_writer.hpp"
 #include "nodes/gaze_projector.hpp"
 #include "nodes/hdepic_reader.hpp"
@@ -104,6 +105,10 @@ Registry::Registry() {
             "Sequence, Discard, ErrorReport, EndOfStream", "nothing",
             {{"out", "required — dataset folder"}, {"split_seed", "0"}, {"train_fraction", "0.7"}, {"print", "true"}}},
            factory<DatasetWriter>());
+  add_node({"event_log", "", "events, primes, discards, sequences, errors as JSON lines (stdout or file)",
+            "EventBatch, Prime, Discard, Sequence, ErrorReport", "everything (pass-through)",
+            {{"file", "- (stdout)"}, {"kinds", "event,prime,discard,sequence,error"}}},
+           factory<EventLog>());
   add_node({"zmq_sink", "", "sends everything to another process (PUSH), with back-pressure", "any", "nothing",
             {{"endpoint", "required — e.g. tcp://127.0.0.1:5555"},
              {"bind", "false — connect (else bind)"},

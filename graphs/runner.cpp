@@ -250,11 +250,19 @@ std::size_t split_point(const std::vector<std::unique_ptr<Node>>& probe) {
 RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
   const auto& reg = Registry::instance();
   const NodeSpec& head = spec.nodes.front();
-  std::vector<std::unique_ptr<Node>> nodes;
-  for (std::size_t i = 1; i < spec.nodes.size(); ++i) nodes.push_back(reg.make(spec.nodes[i].type, spec.nodes[i].params));
+  std::vector<std::unique_ptr<Node>> per_stream, shared;
+  for (std::size_t i = 1; i < spec.nodes.size(); ++i) {
+    auto n = reg.make(spec.nodes[i].type, spec.nodes[i].params);
+    (shared.empty() && n->placement() == Placement::kPerStream ? per_stream : shared).push_back(std::move(n));
+  }
   Counters c;
   auto t0 = std::chrono::steady_clock::now();
-  SequentialPipeline pipe(std::move(nodes), [&](const Envelope& e) { tally(c, e); });
+  // As in the graph: the tally sees what the per-stream part delivers to the shared part.
+  SequentialPipeline tail(std::move(shared), [](const Envelope&) {});
+  SequentialPipeline pipe(std::move(per_stream), [&](const Envelope& e) {
+    tally(c, e);
+    tail.push(e);
+  });
   auto count_in = [&](const Envelope& e) {
     ++c.envelopes;
     c.read_by_type[Counters::slot(e.type())] += sample_count(e);
@@ -280,6 +288,7 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
     for (std::size_t r = 0; r < recs.size(); ++r) read_recording_sequentially(r + 1, recs[r], count_in);
   }
   pipe.finish();
+  tail.finish();
   return stats_of(c, n, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 }
 
@@ -331,12 +340,14 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     tally(*counters, e);
   });
   for (std::size_t i = 0; i + 1 < b->shared_nodes.size(); ++i) flow::make_edge(*b->shared_nodes[i], *b->shared_nodes[i + 1]);
-  flow::receiver<Envelope>& tail = b->shared_nodes.empty() ? static_cast<flow::receiver<Envelope>&>(*b->sink)
-                                                           : *b->shared_nodes.front();
-  if (!b->shared_nodes.empty()) flow::make_edge(*b->shared_nodes.back(), *b->sink);
+  // The tally counts what the per-stream part delivers (what the shared writers receive).
+  auto connect_tail = [&](flow::sender<Envelope>& from) {
+    flow::make_edge(from, *b->sink);
+    if (!b->shared_nodes.empty()) flow::make_edge(from, *b->shared_nodes.front());
+  };
 
   // A per-stream chain; `first_probe` lets the first chain reuse the probe nodes.
-  auto make_chain = [&](bool use_probe) -> flow::receiver<Envelope>& {
+  auto make_chain = [&](bool use_probe) -> MFNode* {
     std::vector<std::unique_ptr<NodeRunner>> runners;
     std::vector<std::unique_ptr<MFNode>> nodes;
     for (std::size_t i = 0; i < split; ++i) {
@@ -346,16 +357,15 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       runners.push_back(std::move(r));
     }
     for (std::size_t i = 0; i + 1 < nodes.size(); ++i) flow::make_edge(*nodes[i], *nodes[i + 1]);
-    if (!nodes.empty()) flow::make_edge(*nodes.back(), tail);
+    if (!nodes.empty()) connect_tail(std::get<0>(nodes.back()->output_ports()));
     b->chains.push_back(std::move(runners));
     b->chain_nodes.push_back(std::move(nodes));
-    if (b->chain_nodes.back().empty()) return tail;
-    return *b->chain_nodes.back().front();
+    return b->chain_nodes.back().empty() ? nullptr : b->chain_nodes.back().front().get();
   };
 
   std::vector<Recording> recs;
   if (reg.is_link(head.type)) {
-    flow::receiver<Envelope>& chain = make_chain(true);
+    MFNode* chain = make_chain(true);
     auto link = reg.open_link(head.type, head.params);
     add_source(*b, std::move(link), 0, opt.in_flight_per_file);
     // The link's envelopes are already merged streams: unwrap and pass on.
@@ -363,13 +373,14 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       if (!it.end) std::get<0>(p).try_put(it.env);
     });
     flow::make_edge(*b->limiters.back(), *unwrap);
-    flow::make_edge(std::get<0>(unwrap->output_ports()), chain);
+    if (chain) flow::make_edge(std::get<0>(unwrap->output_ports()), *chain);
+    else connect_tail(std::get<0>(unwrap->output_ports()));
     b->merges.push_back(std::move(unwrap));
   } else {
     recs = reg.open(head.type, head.params);
     b->streams = static_cast<std::int64_t>(recs.size());
     for (std::size_t r = 0; r < recs.size(); ++r) {
-      flow::receiver<Envelope>& chain = make_chain(r == 0);
+      MFNode* chain = make_chain(r == 0);
       const std::size_t n_src = recs[r].sources.size();
       b->mergers.push_back(std::make_unique<StreamMerger>(r + 1, recs[r], n_src));
       StreamMerger* merger = b->mergers.back().get();
@@ -383,11 +394,12 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
         add_source(*b, std::move(recs[r].sources[i]), i, opt.in_flight_per_file);
         flow::make_edge(*b->limiters.back(), *merge);
       }
-      flow::make_edge(std::get<0>(merge->output_ports()), chain);
+      if (chain) flow::make_edge(std::get<0>(merge->output_ports()), *chain);
+      else connect_tail(std::get<0>(merge->output_ports()));
       if (n_src == 0) {
         // Nothing to read: the stream is just its header and end.
         Envelope e;
-        while (merger->pop(e)) chain.try_put(e);
+        while (merger->pop(e)) std::get<0>(merge->output_ports()).try_put(e);
       }
       b->merges.push_back(std::move(merge));
     }

@@ -1,12 +1,13 @@
 #include "nodes/bvh_reader.hpp"
 
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <filesystem>
-#include <fmt/format.h>
 #include <limits>
 #include <memory>
 #include <mutex>
-#include <spdlog/spdlog.h>
 
 #include "nodes/readers/batch_source.hpp"
 #include "nodes/readers/bvh.hpp"
@@ -21,8 +22,7 @@ constexpr const char* kNode = "bvh_reader";
 // drive from different threads; after decoding it is read-only).
 class BvhFile {
  public:
-  BvhFile(bvh::Header h, bvh::JointMap m, double scale)
-      : header_(std::move(h)), map_(m), scale_(scale) {}
+  BvhFile(bvh::Header h, bvh::JointMap m, double scale) : header_(std::move(h)), map_(m), scale_(scale) {}
 
   const bvh::Motion& motion() {
     std::call_once(once_, [this] {
@@ -50,7 +50,11 @@ class FrameSource : public Source {
   using Make = Sample (*)(const bvh::Frame&);
 
   FrameSource(std::string name, std::shared_ptr<BvhFile> file, Make make, bool with_problems)
-      : name_(std::move(name)), file_(std::move(file)), make_(make), with_problems_(with_problems), queue_({}) {}
+      : name_(std::move(name)),
+        file_(std::move(file)),
+        make_(make),
+        with_problems_(with_problems),
+        queue_({}) {}
 
   std::string name() const override { return name_; }
 
@@ -95,7 +99,9 @@ class FrameSource : public Source {
 
 BodySample make_body(const bvh::Frame& f) { return {f.t, f.joints}; }
 PoseSample make_pose(const bvh::Frame& f) { return {f.t, f.camera}; }
-GazeSample make_gaze(const bvh::Frame& f) { return {f.t, Vec3::UnitZ(), std::numeric_limits<double>::quiet_NaN()}; }
+GazeSample make_gaze(const bvh::Frame& f) {
+  return {f.t, Vec3::UnitZ(), std::numeric_limits<double>::quiet_NaN()};
+}
 
 std::vector<std::string> expand_paths(const std::vector<std::string>& items) {
   std::vector<std::string> out;
@@ -105,7 +111,8 @@ std::vector<std::string> expand_paths(const std::vector<std::string>& items) {
       std::vector<std::string> found;
       for (const auto& e : fs::directory_iterator(item, ec))
         if (e.is_regular_file() && e.path().extension() == ".bvh") found.push_back(e.path().string());
-      if (ec) throw ConfigError(fmt::format("{}: path={}: cannot list folder: {}", kNode, item, ec.message()));
+      if (ec)
+        throw ConfigError(fmt::format("{}: path={}: cannot list folder: {}", kNode, item, ec.message()));
       if (found.empty()) throw ConfigError(fmt::format("{}: path={}: no .bvh files in folder", kNode, item));
       std::sort(found.begin(), found.end());
       out.insert(out.end(), found.begin(), found.end());
@@ -124,8 +131,10 @@ Recording open_one(const std::string& path, double scale_param) {
   bvh::JointMap map = bvh::map_joints(h.skeleton, path);
   double scale = scale_param > 0 ? scale_param : bvh::default_scale(map.kind);
   if (scale <= 0)
-    throw ConfigError(fmt::format("{}: skeleton is neither Bandai-Namco dataset-1 nor CMU, so its unit is "
-                                  "unknown: give scale= (metres per BVH unit, e.g. scale=0.01 for cm)", path));
+    throw ConfigError(
+        fmt::format("{}: skeleton is neither Bandai-Namco dataset-1 nor CMU, so its unit is "
+                    "unknown: give scale= (metres per BVH unit, e.g. scale=0.01 for cm)",
+                    path));
   double fps = 1.0 / h.frame_time;
 
   Recording rec;
@@ -142,14 +151,15 @@ Recording open_one(const std::string& path, double scale_param) {
       "calibrated per file as the mean head-local body forward/up over upright frames "
       "(pelvis-to-neck within 30 deg of +Y); gaze proxy = head forward (eye-in-head yaw = pitch = 0, "
       "no downward eye bias), depth unknown.",
-      info.dataset, h.skeleton.joints.size(), scale, scale_param > 0 ? "given" : "detected", fps, h.frame_time,
-      h.frames);
+      info.dataset, h.skeleton.joints.size(), scale, scale_param > 0 ? "given" : "detected", fps,
+      h.frame_time, h.frames);
 
   auto file = std::make_shared<BvhFile>(std::move(h), map, scale);
   // Body first: it carries the error reports, which then precede same-time samples of the others.
   rec.sources.push_back(std::make_unique<FrameSource<BodyBatch>>("bvh_body", file, &make_body, true));
   rec.sources.push_back(std::make_unique<FrameSource<PoseBatch>>("bvh_head_pose", file, &make_pose, false));
-  rec.sources.push_back(std::make_unique<FrameSource<GazeSampleBatch>>("bvh_gaze_proxy", file, &make_gaze, false));
+  rec.sources.push_back(
+      std::make_unique<FrameSource<GazeSampleBatch>>("bvh_gaze_proxy", file, &make_gaze, false));
   return rec;
 }
 
@@ -159,7 +169,8 @@ std::vector<Recording> open_bvh(const Params& p) {
   auto items = p.list("path");
   if (items.empty()) throw ConfigError(fmt::format("{}: missing required parameter 'path'", kNode));
   double scale = p.real("scale", 0.0);
-  if (p.has("scale") && scale <= 0) throw ConfigError(fmt::format("{}: scale={} must be positive", kNode, scale));
+  if (p.has("scale") && scale <= 0)
+    throw ConfigError(fmt::format("{}: scale={} must be positive", kNode, scale));
   p.check_all_used(kNode);
 
   std::vector<Recording> out;

@@ -141,7 +141,8 @@ void DatasetWriter::process(const Envelope& in, Emitter&) {
       }
       s.joints.clear();
       s.joints.shrink_to_fit();
-      entries_.emplace(s.id, Entry{std::move(s), st});
+      std::string id = s.id;
+      entries_.emplace(std::move(id), Entry{std::move(s), st});
       return;
     }
     case MsgType::kDiscard: {

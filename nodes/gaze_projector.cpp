@@ -1,6 +1,7 @@
 #include "nodes/gaze_projector.hpp"
 
 #include <algorithm>
+#include <type_traits>
 
 #include "nodes/algo/interpolate.hpp"
 
@@ -48,11 +49,11 @@ GazeProjector::Outcome GazeProjector::pose_at(const State& s, TimeNs t, bool at_
   return Outcome::kResolved;
 }
 
-void GazeProjector::count(State& s, Outcome o) {
+void GazeProjector::count(State& s, Outcome o, int kind) {
   switch (o) {
-    case Outcome::kDropBefore: ++s.dropped_before; break;
-    case Outcome::kDropAfter: ++s.dropped_after; break;
-    case Outcome::kDropGap: ++s.dropped_gap; break;
+    case Outcome::kDropBefore: ++s.dropped_before[kind]; break;
+    case Outcome::kDropAfter: ++s.dropped_after[kind]; break;
+    case Outcome::kDropGap: ++s.dropped_gap[kind]; break;
     default: break;
   }
 }
@@ -74,18 +75,19 @@ void GazeProjector::project(const State&, const HandSample& h, const Pose& world
 
 template <class Sample>
 void GazeProjector::drain(State& s, std::deque<Sample>& wait, bool at_end) {
+  const int kind = std::is_same_v<Sample, GazeSample> ? 0 : 1;
   while (!wait.empty()) {
     Pose pose;
     Outcome o = pose_at(s, wait.front().t, at_end, pose);
     if (o == Outcome::kWait) break;
     if (o == Outcome::kResolved) project(s, wait.front(), pose);
-    else count(s, o);
+    else count(s, o, kind);
     wait.pop_front();
   }
   // Bound the wait: gaze without any trajectory must not grow without limit.
   while (!at_end && wait.size() > 1 && wait.back().t - wait.front().t > max_pending_) {
     wait.pop_front();
-    ++s.dropped_overflow;
+    ++s.dropped_overflow[kind];
   }
 }
 
@@ -158,10 +160,13 @@ void GazeProjector::process(const Envelope& in, Emitter& out) {
         flush(sid, s, out);
         eos.counters["gaze_projector.rays"] += s.rays;
         eos.counters["gaze_projector.hands"] += s.hands;
-        eos.counters["gaze_projector.dropped_before_trajectory"] += s.dropped_before;
-        eos.counters["gaze_projector.dropped_after_trajectory"] += s.dropped_after;
-        eos.counters["gaze_projector.dropped_in_gap"] += s.dropped_gap;
-        eos.counters["gaze_projector.dropped_pending_overflow"] += s.dropped_overflow;
+        for (int k = 0; k < 2; ++k) {
+          const std::string pre = k == 0 ? "gaze_projector.gaze_dropped_" : "gaze_projector.hand_dropped_";
+          eos.counters[pre + "before_trajectory"] += s.dropped_before[k];
+          eos.counters[pre + "after_trajectory"] += s.dropped_after[k];
+          eos.counters[pre + "in_gap"] += s.dropped_gap[k];
+          eos.counters[pre + "waiting_too_long"] += s.dropped_overflow[k];
+        }
         streams_.erase(it);
       }
       out.emit(sid, in.header.t_capture, std::move(eos));

@@ -13,8 +13,8 @@
 //
 // Parameters: max_gap_s = 0.5, max_pending_s = 5, pose_history_s = 2 (how far a sample may lag the
 //   trajectory rows that bracket it; readers' batches span ≤ 0.1 s)
-// Counters on EndOfStream: gaze_projector.{rays, dropped_before_trajectory,
-//   dropped_after_trajectory, dropped_in_gap, dropped_pending_overflow, hands}
+// Counters on EndOfStream: gaze_projector.{rays, hands} and, for gaze and hand samples,
+//   gaze_projector.{gaze,hand}_dropped_{before_trajectory, after_trajectory, in_gap, waiting_too_long}
 // Example: mps_reader path=rec ! gaze_projector ! gaze_csv_writer file=rays.csv
 #include <deque>
 #include <unordered_map>
@@ -38,14 +38,15 @@ class GazeProjector : public Node {
     TimeNs period = 0;               // trajectory period (first interval seen)
     std::deque<GazeSample> gaze_wait;  // samples after the latest pose
     std::deque<HandSample> hand_wait;
-    std::int64_t rays = 0, hands = 0, dropped_before = 0, dropped_after = 0, dropped_gap = 0,
-                 dropped_overflow = 0;
+    std::int64_t rays = 0, hands = 0;
+    // Drops by reason, for gaze [0] and hand [1] samples.
+    std::int64_t dropped_before[2] = {}, dropped_after[2] = {}, dropped_gap[2] = {}, dropped_overflow[2] = {};
   };
 
   Outcome pose_at(const State& s, TimeNs t, bool at_end, Pose& out) const;
   template <class Sample>
   void drain(State& s, std::deque<Sample>& wait, bool at_end);
-  void count(State& s, Outcome o);
+  void count(State& s, Outcome o, int kind);
   void project(const State& s, const GazeSample& g, const Pose& world_T_device);
   void project(const State& s, const HandSample& h, const Pose& world_T_device);
   void flush(StreamId sid, State& s, Emitter& out);

@@ -90,8 +90,9 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
           if (frame(tr, k).speed > speed_threshold_ || frame(tr, k).ang_speed > angular_threshold_) { m = k; break; }
         tr.candidates.push_back({Action::kPick, m > tr.base ? m - 1 : m});
       } else {
+        // The smoothed state turns stationary up to 3 frames after the object arrives: look back.
         std::size_t f = i;
-        for (std::size_t k = lo; k <= hi; ++k) {
+        for (std::size_t k = (i >= tr.base + 4 ? i - 4 : tr.base); k <= hi; ++k) {
           bool still = true;
           for (std::size_t j = k + 1; j <= std::min(k + 2, end - 1); ++j)
             if (frame(tr, j).speed > speed_threshold_ || frame(tr, j).ang_speed > angular_threshold_) still = false;

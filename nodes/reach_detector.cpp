@@ -1,9 +1,10 @@
 #include "nodes/reach_detector.hpp"
 
-#include <algorithm>
-#include <cmath>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
 
 namespace pr {
 namespace {
@@ -80,9 +81,7 @@ void ReachDetector::process(const Envelope& in, Emitter& out) {
       out.emit(std::move(e));
       return;
     }
-    default:
-      out.emit(in);
-      return;
+    default: out.emit(in); return;
   }
 }
 
@@ -137,8 +136,7 @@ void ReachDetector::update(Stream& s, int side, TimeNs t, const Vec3& p, const V
         w.rest_pelvis = pelvis;
       }
       return;
-    case Phase::kResting:
-      break;
+    case Phase::kResting: break;
   }
   if (speed >= cfg_.rest_speed) {  // the rest did not hold: still the same movement
     w.phase = Phase::kMoving;

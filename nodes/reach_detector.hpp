@@ -24,7 +24,8 @@
 //   rest_hold_s=0.2      s, how long the rest must hold (arm-swing turning points last < 0.1 s)
 //   min_reach_m=0.2      m, wrist displacement from the last rest
 //   min_body_dist_m=0.3  m, horizontal wrist-pelvis distance (hanging wrists sit 0.15-0.25 m out)
-//   above_pelvis_m=0.0   m, or the wrist this far above the pelvis
+//   above_pelvis_m=0.25  m, or the wrist this far above the pelvis (hands held together in front of
+//                        the belly rest 0.05-0.2 m above the pelvis joint in the Bandai clips)
 //   debounce_s=1.0       s, minimum gap between events of one wrist
 //   smooth_frames=5      samples in the speed window (>= 2)
 //   max_gap_s=0.5        s, a larger gap between body samples restarts detection
@@ -43,7 +44,7 @@ class ReachDetector : public Node {
     double rest_hold_s = 0.2;
     double min_reach_m = 0.2;
     double min_body_dist_m = 0.3;
-    double above_pelvis_m = 0.0;
+    double above_pelvis_m = 0.25;
     double debounce_s = 1.0;
     int smooth_frames = 5;
     double max_gap_s = 0.5;

@@ -1,10 +1,11 @@
 #include "nodes/readers/bvh.hpp"
 
+#include <fmt/format.h>
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <fmt/format.h>
 #include <fstream>
 #include <set>
 
@@ -125,9 +126,11 @@ void parse_joint(Tokens& tk, Skeleton& s, int parent) {
     std::string t = tk.expect("CHANNELS, JOINT, End Site or '}'");
     if (t == "CHANNELS") {
       if (have_channels) tk.fail(fmt::format("joint '{}': second CHANNELS line", s.joints[self].name));
-      if (have_children) tk.fail(fmt::format("joint '{}': CHANNELS after a child joint", s.joints[self].name));
+      if (have_children)
+        tk.fail(fmt::format("joint '{}': CHANNELS after a child joint", s.joints[self].name));
       long long n = tk.integer("channel count");
-      if (n < 0 || n > 6) tk.fail(fmt::format("joint '{}': channel count {} (expected 0..6)", s.joints[self].name, n));
+      if (n < 0 || n > 6)
+        tk.fail(fmt::format("joint '{}': channel count {} (expected 0..6)", s.joints[self].name, n));
       std::set<Channel> seen;
       auto& jj = s.joints[self];
       jj.first_value = s.n_values;
@@ -135,7 +138,8 @@ void parse_joint(Tokens& tk, Skeleton& s, int parent) {
         std::string c = tk.expect("channel name");
         Channel ch;
         if (!channel_from(c, ch)) tk.fail(fmt::format("joint '{}': unknown channel '{}'", jj.name, c));
-        if (!seen.insert(ch).second) tk.fail(fmt::format("joint '{}': channel '{}' listed twice", jj.name, c));
+        if (!seen.insert(ch).second)
+          tk.fail(fmt::format("joint '{}': channel '{}' listed twice", jj.name, c));
         jj.channels.push_back(ch);
       }
       s.n_values += static_cast<int>(n);
@@ -162,7 +166,8 @@ std::string norm_name(std::string_view raw) {
   if (colon != std::string_view::npos) raw.remove_prefix(colon + 1);
   std::string out;
   for (char c : raw)
-    if (std::isalnum(static_cast<unsigned char>(c))) out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (std::isalnum(static_cast<unsigned char>(c)))
+      out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return out;
 }
 
@@ -207,7 +212,8 @@ Header read_header(const std::string& path) {
   return parse_header(in, path);
 }
 
-void parse_motion_line(std::string_view line, int n_values, std::vector<double>& values, const std::string& where) {
+void parse_motion_line(std::string_view line, int n_values, std::vector<double>& values,
+                       const std::string& where) {
   values.clear();
   std::size_t i = 0;
   int count = 0;
@@ -269,20 +275,32 @@ void forward_kinematics(const Skeleton& s, const double* values, double scale, F
 namespace {
 
 // SMPL order (skeleton-and-features.md §1); "a|b" = mid-point of a and b.
+// clang-format off
 constexpr std::array<const char*, kBodyJoints> kBandai = {
-    "Hips",       "UpperLeg_L", "UpperLeg_R", "Spine",      "LowerLeg_L", "LowerLeg_R", "Spine|Chest", "Foot_L",
-    "Foot_R",     "Chest",      "Toes_L",     "Toes_R",     "Neck",       "Shoulder_L", "Shoulder_R",  "Head",
-    "UpperArm_L", "UpperArm_R", "LowerArm_L", "LowerArm_R", "Hand_L",     "Hand_R"};
+    "Hips",                                         // 0 pelvis
+    "UpperLeg_L", "UpperLeg_R", "Spine",            // 1-3 hips, spine1
+    "LowerLeg_L", "LowerLeg_R", "Spine|Chest",      // 4-6 knees, spine2
+    "Foot_L", "Foot_R", "Chest",                    // 7-9 ankles, spine3
+    "Toes_L", "Toes_R", "Neck",                     // 10-12 feet, neck
+    "Shoulder_L", "Shoulder_R", "Head",             // 13-15 collars, head
+    "UpperArm_L", "UpperArm_R",                     // 16-17 shoulders
+    "LowerArm_L", "LowerArm_R",                     // 18-19 elbows
+    "Hand_L", "Hand_R"};                            // 20-21 wrists
 constexpr std::array<const char*, kBodyJoints> kCmu = {
-    "Hips",         "LeftHip",       "RightHip",     "Chest",
-    "LeftKnee",     "RightKnee",     "Chest|Chest2", "LeftAnkle",
-    "RightAnkle",   "Chest2",        "LeftToe",      "RightToe",
-    "Neck",         "Chest2|LeftShoulder", "Chest2|RightShoulder", "Head",
-    "LeftShoulder", "RightShoulder", "LeftElbow",    "RightElbow",
-    "LeftWrist",    "RightWrist"};
+    "Hips",
+    "LeftHip", "RightHip", "Chest",
+    "LeftKnee", "RightKnee", "Chest|Chest2",
+    "LeftAnkle", "RightAnkle", "Chest2",
+    "LeftToe", "RightToe", "Neck",
+    "Chest2|LeftShoulder", "Chest2|RightShoulder", "Head",  // CMU collars have zero length
+    "LeftShoulder", "RightShoulder",
+    "LeftElbow", "RightElbow",
+    "LeftWrist", "RightWrist"};
+// clang-format on
 // Joints whose presence identifies the set (beyond the table).
 constexpr const char* kBandaiExtra[] = {"joint_Root"};
-constexpr const char* kCmuExtra[] = {"LHipJoint", "RHipJoint", "lowerback", "lowerneck", "LeftCollar", "RightCollar"};
+constexpr const char* kCmuExtra[] = {"LHipJoint", "RHipJoint",  "lowerback",
+                                     "lowerneck", "LeftCollar", "RightCollar"};
 
 bool has_all(const Skeleton& s, const std::array<const char*, kBodyJoints>& table, auto& extra) {
   for (const char* e : extra)
@@ -351,8 +369,8 @@ const char* dataset_name(Kind k) {
 
 double default_scale(Kind k) {
   switch (k) {
-    case Kind::kBandai: return 0.01;           // centimetres
-    case Kind::kCmu: return 0.0254 / 0.45;     // CMU ASF length unit (inches / 0.45)
+    case Kind::kBandai: return 0.01;        // centimetres
+    case Kind::kCmu: return 0.0254 / 0.45;  // CMU ASF length unit (inches / 0.45)
     case Kind::kOther: break;
   }
   return 0.0;
@@ -432,9 +450,15 @@ JointMap map_joints_structural(const Skeleton& s, const std::string& path) {
     for (int cur = ankle;;) {
       int child = -1;
       for (std::size_t i = 0; i < s.joints.size(); ++i)
-        if (s.joints[i].parent == cur) { child = static_cast<int>(i); break; }
+        if (s.joints[i].parent == cur) {
+          child = static_cast<int>(i);
+          break;
+        }
       if (child < 0) break;
-      if (!zero_offset(s.joints[child])) { toe = child; break; }
+      if (!zero_offset(s.joints[child])) {
+        toe = child;
+        break;
+      }
       cur = child;
     }
     pair(left ? 7 : 8, ankle);
@@ -501,8 +525,10 @@ HeadCalibration HeadCalibrator::result() const {
   Vec3 f = n_up_ > 0 ? f_up_ : f_all_, u = n_up_ > 0 ? u_up_ : u_all_;
   if (f.norm() > 1e-9) c.f_loc = f.normalized();
   u -= u.dot(c.f_loc) * c.f_loc;
-  if (u.norm() > 1e-9) c.u_loc = u.normalized();
-  else c.u_loc = c.f_loc.unitOrthogonal();
+  if (u.norm() > 1e-9)
+    c.u_loc = u.normalized();
+  else
+    c.u_loc = c.f_loc.unitOrthogonal();
   return c;
 }
 
@@ -524,11 +550,13 @@ Pose head_camera(const Mat3& R_head, const Vec3& p_head, const HeadCalibration& 
 Motion read_motion(const Header& h, const JointMap& m, double scale) {
   Motion out;
   std::ifstream in(h.path, std::ios::binary);
-  if (!in || h.motion_offset < 0) {
-    out.problems.push_back({0, 0, h.path, fmt::format("{}: cannot reopen file for its motion data", h.path), true});
+  if (!in) {
+    out.problems.push_back(
+        {0, 0, h.path, fmt::format("{}: cannot reopen file for its motion data", h.path), true});
     return out;
   }
-  in.seekg(h.motion_offset);
+  const bool header_ends_file = h.motion_offset < 0;  // "Frame Time:" was the last line
+  if (!header_ends_file) in.seekg(h.motion_offset);
   const int n_values = h.skeleton.n_values;
   std::vector<double> values;
   std::vector<Mat3> R_head;
@@ -541,15 +569,15 @@ Motion read_motion(const Header& h, const JointMap& m, double scale) {
   TimeNs last_t = 0;
   out.frames.reserve(static_cast<std::size_t>(std::min<long long>(h.frames, 1'000'000)));
   std::string line;
-  while (std::getline(in, line)) {
+  while (!header_ends_file && std::getline(in, line)) {
     ++line_no;
     strip_cr(line);
     if (std::all_of(line.begin(), line.end(), is_space)) continue;  // blank lines carry no frame
     std::string where = fmt::format("{}:{}", h.path, line_no);
     if (k >= h.frames) {
-      out.problems.push_back({out.frames.size(), last_t, where,
-                              fmt::format("{}: more motion lines than the {} frames declared; rest ignored",
-                                          where, h.frames)});
+      out.problems.push_back(
+          {out.frames.size(), last_t, where,
+           fmt::format("{}: more motion lines than the {} frames declared; rest ignored", where, h.frames)});
       stopped = true;
       break;
     }
@@ -560,7 +588,8 @@ Motion read_motion(const Header& h, const JointMap& m, double scale) {
     } catch (const DataError& e) {
       out.problems.push_back({out.frames.size(), last_t, e.where(), e.what()});
       if (++bad > 1000) {  // a file this broken is not worth reading on
-        out.problems.push_back({out.frames.size(), last_t, where, "too many bad motion lines, rest of file skipped"});
+        out.problems.push_back(
+            {out.frames.size(), last_t, where, "too many bad motion lines, rest of file skipped"});
         stopped = true;
         break;
       }

@@ -32,17 +32,17 @@ struct Joint {
 };
 
 struct Skeleton {
-  std::vector<Joint> joints;  // file order: parents before children
-  int n_values = 0;           // values per motion line
+  std::vector<Joint> joints;              // file order: parents before children
+  int n_values = 0;                       // values per motion line
   int find(std::string_view name) const;  // -1 if absent
 };
 
 struct Header {
   std::string path;
   Skeleton skeleton;
-  long long frames = 0;          // as declared by "Frames:"
-  double frame_time = 0;         // seconds, from "Frame Time:"
-  std::size_t motion_line = 0;   // 1-based line number of the first motion line
+  long long frames = 0;            // as declared by "Frames:"
+  double frame_time = 0;           // seconds, from "Frame Time:"
+  std::size_t motion_line = 0;     // 1-based line number of the first motion line
   std::int64_t motion_offset = 0;  // byte offset of the first motion line
 };
 

@@ -2,15 +2,17 @@
 // streams, Z-up) and, for information, on the bundled Bandai-Namco and CMU recordings.
 #include "nodes/reach_detector.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fmt/format.h>
 #include <functional>
+#include <map>
 
 #include "nodes/bvh_reader.hpp"
-#include "test_util.hpp"
+#include "util/test_util.hpp"
 
 namespace pr {
 namespace {
@@ -53,8 +55,8 @@ Vec3 wrist_at(const std::vector<Move>& moves, int wrist, double t, const Vec3& r
 }
 
 // Samples at `rate` Hz for `seconds`, in batches of `per_batch`, bracketed by StreamInfo and EOS.
-std::vector<Envelope> stream(StreamId id, double rate, double seconds, const std::function<BodyPose(double)>& body,
-                             int per_batch = 4, char up = 'y') {
+std::vector<Envelope> stream(StreamId id, double rate, double seconds,
+                             const std::function<BodyPose(double)>& body, int per_batch = 4, char up = 'y') {
   std::vector<Envelope> out;
   StreamInfo info;
   info.dataset = "bvh";
@@ -139,9 +141,13 @@ TEST(ReachDetector, OneReachAndRestGivesOneEvent) {
     EXPECT_EQ(eos_count(out, 1), 1);
     // Every input is forwarded, in order, and the event batch carries t_e as its time.
     std::size_t forwarded = 0;
-    for (const auto& o : out)
-      if (o.type() == MsgType::kEvent) EXPECT_EQ(o.header.t_capture, e.t_event);
-      else ++forwarded;
+    for (const auto& o : out) {
+      if (o.type() == MsgType::kEvent) {
+        EXPECT_EQ(o.header.t_capture, e.t_event);
+      } else {
+        ++forwarded;
+      }
+    }
     EXPECT_EQ(forwarded, in.size());
     for (std::size_t i = 0, k = 0; i < out.size(); ++i) {
       if (out[i].type() == MsgType::kEvent || out[i].type() == MsgType::kEndOfStream) continue;
@@ -205,11 +211,13 @@ TEST(ReachDetector, SecondReachWithinDebounceIsDropped) {
 TEST(ReachDetector, ShortOrNearBodyMovesAreRejected) {
   Vec3 a(-0.2, 0.8, 0);
   // Forward-up to beside the hip: 0.21 m, but 0.28 m from the pelvis and below it.
-  EXPECT_TRUE(events_of(run(stream(1, 30, 3.0, body_with({{kRW, 1.0, 0.4, a, Vec3(-0.2, 0.85, 0.2)}})))).empty());
+  EXPECT_TRUE(
+      events_of(run(stream(1, 30, 3.0, body_with({{kRW, 1.0, 0.4, a, Vec3(-0.2, 0.85, 0.2)}})))).empty());
   // From a held raised pose, 0.15 m further: too short by default, counted with min_reach_m=0.1.
   BodyPose raised = standing();
   raised[kRW] = Vec3(-0.2, 1.1, 0.4);
-  auto in = stream(1, 30, 3.0, body_with({{kRW, 1.0, 0.3, raised[kRW], raised[kRW] + Vec3(0, 0, 0.15)}}, raised));
+  auto in =
+      stream(1, 30, 3.0, body_with({{kRW, 1.0, 0.3, raised[kRW], raised[kRW] + Vec3(0, 0, 0.15)}}, raised));
   EXPECT_TRUE(events_of(run(in)).empty());
   Params p;
   p.set("min_reach_m", "0.1");
@@ -265,20 +273,24 @@ TEST(ReachDetector, EndOfStreamCountsAndDropsUnconfirmedRest) {
 }
 
 TEST(ReachDetector, ZUpWorldUsesItsUpAxis) {
-  // A reach up to 0.25 m above the pelvis but only 0.16 m out from it, in a Z-up world
-  // ((x, y, z) → (x, −z, y)). Read with the stream's up axis it passes the body rule (above the
-  // pelvis); read as Y-up it would be below the pelvis and 0.29 m out, and be rejected.
-  Move m{kRW, 1.0, 0.6, Vec3(-0.2, 0.8, 0), Vec3(-0.15, 1.2, 0.05)};
+  // A reach up to 0.2 m above the pelvis but only 0.16 m out from it, in a Z-up world
+  // ((x, y, z) → (x, −z, y)), with above_pelvis_m=0.1. Read with the stream's up axis it passes the
+  // body rule (above the pelvis); read as Y-up it would be below the pelvis and 0.25 m out.
+  Params p;
+  p.set("above_pelvis_m", "0.1");
+  Move m{kRW, 1.0, 0.6, Vec3(-0.2, 0.8, 0), Vec3(-0.15, 1.15, 0.05)};
   auto zup = [&](double t) {
     BodyPose j = body_with({m})(t);
-    for (auto& p : j) p = Vec3(p.x(), -p.z(), p.y());
+    for (auto& q : j) q = Vec3(q.x(), -q.z(), q.y());
     return j;
   };
-  auto ev = events_of(run(stream(1, 30, 3.0, zup, 4, 'z')));
+  auto ev = events_of(run(stream(1, 30, 3.0, zup, 4, 'z'), p));
   ASSERT_EQ(ev.size(), 1u);
-  EXPECT_LT((ev[0].second.target.center - Vec3(-0.15, -0.05, 1.2)).norm(), 0.02);
-  EXPECT_TRUE(events_of(run(stream(1, 30, 3.0, zup, 4, 'y'))).empty());
-  EXPECT_EQ(events_of(run(stream(1, 30, 3.0, body_with({m}), 4, 'y'))).size(), 1u);
+  EXPECT_LT((ev[0].second.target.center - Vec3(-0.15, -0.05, 1.15)).norm(), 0.02);
+  EXPECT_TRUE(events_of(run(stream(1, 30, 3.0, zup, 4, 'y'), p)).empty());
+  EXPECT_EQ(events_of(run(stream(1, 30, 3.0, body_with({m}), 4, 'y'), p)).size(), 1u);
+  // With the default (0.25 m above the pelvis) the same rest counts as hands in front of the belly.
+  EXPECT_TRUE(events_of(run(stream(1, 30, 3.0, zup, 4, 'z'))).empty());
 }
 
 TEST(ReachDetector, ParametersAreChecked) {
@@ -297,6 +309,7 @@ TEST(ReachDetector, ParametersAreChecked) {
   EXPECT_DOUBLE_EQ(d.config().rest_speed, 0.1);
   EXPECT_DOUBLE_EQ(d.config().rest_hold_s, 0.2);
   EXPECT_DOUBLE_EQ(d.config().debounce_s, 1.0);
+  EXPECT_DOUBLE_EQ(d.config().above_pelvis_m, 0.25);
 }
 
 TEST(ReachDetector, OutOfOrderSamplesAreSkippedAndCounted) {
@@ -308,19 +321,27 @@ TEST(ReachDetector, OutOfOrderSamplesAreSkippedAndCounted) {
   auto out = run(in);
   EXPECT_EQ(events_of(out).size(), 1u);
   for (const auto& e : out)
-    if (const auto* eos = e.get<EndOfStream>()) EXPECT_EQ(eos->counters.at("reach_detector.skipped_samples"), 4);
+    if (const auto* eos = e.get<EndOfStream>()) {
+      EXPECT_EQ(eos->counters.at("reach_detector.skipped_samples"), 4);
+    }
 }
 
 // Real recordings: not annotated with reaches, so this only reports what the detector finds.
 TEST(ReachDetectorRealData, RunsOnBandaiAndCmu) {
   if (!test::has_data()) GTEST_SKIP() << "no data at " << test::data_dir();
   std::string bandai = test::data_dir() + "/mocap/bandai/dataset-1/data/dataset-1_";
-  std::vector<std::string> files = {
-      bandai + "guide_normal_001.bvh",  bandai + "guide_active_001.bvh", bandai + "call_normal_001.bvh",
-      bandai + "respond_normal_001.bvh", bandai + "bye_normal_001.bvh",   bandai + "punch_normal_001.bvh",
-      bandai + "walk_normal_001.bvh",   bandai + "bow_normal_001.bvh",    bandai + "dance-short_normal_001.bvh",
-      bandai + "slash_normal_001.bvh",
-      test::data_dir() + "/mocap/cmu/131_01.bvh", test::data_dir() + "/mocap/cmu/131_03.bvh"};
+  std::vector<std::string> files = {bandai + "guide_normal_001.bvh",
+                                    bandai + "guide_active_001.bvh",
+                                    bandai + "call_normal_001.bvh",
+                                    bandai + "respond_normal_001.bvh",
+                                    bandai + "bye_normal_001.bvh",
+                                    bandai + "punch_normal_001.bvh",
+                                    bandai + "walk_normal_001.bvh",
+                                    bandai + "bow_normal_001.bvh",
+                                    bandai + "dance-short_normal_001.bvh",
+                                    bandai + "slash_normal_001.bvh",
+                                    test::data_dir() + "/mocap/cmu/131_01.bvh",
+                                    test::data_dir() + "/mocap/cmu/131_03.bvh"};
   int total = 0;
   for (const auto& f : files) {
     if (!std::filesystem::exists(f)) {
@@ -336,13 +357,35 @@ TEST(ReachDetectorRealData, RunsOnBandaiAndCmu) {
     auto ev = events_of(out);
     EXPECT_EQ(eos_count(out, 1), static_cast<std::int64_t>(ev.size()));
     for (const auto& e : out) EXPECT_NE(e.type(), MsgType::kError) << f;
+    // Each event with the wrist's place relative to the pelvis: out in the ground plane, and up.
+    auto body = test::samples<BodyBatch>(in);
     std::string times;
-    for (const auto& [s, e] : ev)
-      times += fmt::format(" {}@{:.2f}s", e.object == "left_wrist_target" ? "L" : "R", ns_to_s(e.t_event));
+    for (const auto& [s, e] : ev) {
+      auto at = std::find_if(body.begin(), body.end(), [&](const BodySample& b) { return b.t >= e.t_event; });
+      Vec3 rel = e.target.center - (at == body.end() ? body.back() : *at).joints[0];
+      times += fmt::format(" {}@{:.2f}s({:.2f},{:+.2f})", e.object == "left_wrist_target" ? "L" : "R",
+                           ns_to_s(e.t_event), std::hypot(rel.x(), rel.z()), rel.y());
+    }
     std::printf("  %-32s %2zu events%s\n", recs[0].info.recording.c_str(), ev.size(), times.c_str());
     total += static_cast<int>(ev.size());
   }
   std::printf("  total %d events\n", total);
+
+  // The whole Bandai set, per content (the part of the name before the style).
+  Params p;
+  p.set("path", test::data_dir() + "/mocap/bandai/dataset-1/data");
+  std::map<std::string, std::pair<int, int>> per_content;  // files, events
+  for (auto& rec : open_bvh(p)) {
+    auto out = run(test::read_all(rec));
+    std::string content = rec.info.recording.substr(10);  // after "dataset-1_"
+    content = content.substr(0, content.find('_'));
+    auto& [n_files, n_events] = per_content[content];
+    ++n_files;
+    n_events += static_cast<int>(events_of(out).size());
+  }
+  std::string line;
+  for (const auto& [content, c] : per_content) line += fmt::format(" {} {}/{}", content, c.second, c.first);
+  std::printf("  bandai events/files by content:%s\n", line.c_str());
 }
 
 }  // namespace

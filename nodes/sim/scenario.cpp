@@ -1,0 +1,925 @@
+#include "nodes/sim/scenario.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fmt/format.h>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <unistd.h>
+
+#include "nodes/algo/aria.hpp"
+#include "nodes/algo/interpolate.hpp"
+
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace pr::sim {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr TimeNs kBase = 1'000'000'000'000;  // device clock starts at 1000 s, like a real recording
+constexpr double kCeiling = 2.6;
+
+double smoothstep(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * (3 - 2 * u);
+}
+double min_jerk(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * u * (10 - 15 * u + 6 * u * u);
+}
+double ease_out(double u) {  // fast start: objects are lifted abruptly
+  u = std::clamp(u, 0.0, 1.0);
+  return 1 - (1 - u) * (1 - u) * (1 - u);
+}
+double ease_in(double u) {  // fast end: objects are set down abruptly
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * u;
+}
+double wrap(double a) {
+  while (a > kPi) a -= 2 * kPi;
+  while (a < -kPi) a += 2 * kPi;
+  return a;
+}
+Eigen::Matrix3d rot_y(double a) { return Eigen::AngleAxisd(a, Vec3::UnitY()).toRotationMatrix(); }
+Eigen::Matrix3d rot_x(double a) { return Eigen::AngleAxisd(a, Vec3::UnitX()).toRotationMatrix(); }
+double yaw_of(const Vec3& d) { return std::atan2(d.x(), d.z()); }
+
+// ---------------------------------------------------------------------------- ground truth geometry
+// Written independently of nodes/algo/intersect.cpp (Liang-Barsky clipping; the distance from a box
+// centre to its surface along m is min_i h_i/|m_i|), so the tests compare two implementations.
+
+bool gt_hit(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi) {
+  double t0 = 0, t1 = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    const double p[2] = {-d[i], d[i]};
+    const double q[2] = {o[i] - lo[i], hi[i] - o[i]};
+    for (int k = 0; k < 2; ++k) {
+      if (p[k] == 0) {
+        if (q[k] < 0) return false;
+      } else {
+        double r = q[k] / p[k];
+        if (p[k] < 0) t0 = std::max(t0, r);
+        else t1 = std::min(t1, r);
+      }
+    }
+  }
+  return t0 < t1;
+}
+
+/// Gap between the gaze line and the box surface, measured toward the centre; and whether the
+/// closest point lies in front.
+double gt_gap(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi, bool* in_front) {
+  const Vec3 c = 0.5 * (lo + hi), h = 0.5 * (hi - lo);
+  const double tc = (c - o).dot(d);
+  if (in_front) *in_front = tc >= 0;
+  const Vec3 w = o + tc * d - c;
+  const double dist = w.norm();
+  if (dist == 0) return 0;
+  const Vec3 m = w / dist;
+  double r = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i)
+    if (m[i] != 0) r = std::min(r, h[i] / std::abs(m[i]));
+  return std::abs(dist - r);
+}
+
+// ---------------------------------------------------------------------------- the world
+
+struct Spot {
+  Vec3 p;      // where an object's base sits (table top)
+  Vec3 stand;  // where the person stands to reach it
+  double face_yaw;
+};
+
+struct ObjectSpec {
+  std::uint64_t uid;
+  std::string name;
+  Vec3 lo, hi;  // local box, origin at the base centre
+  int spot;
+  double yaw;
+};
+
+struct Task {
+  int object;
+  int from_spot, to_spot;
+  int side;  // 0 left hand, 1 right hand
+  Vec3 stand0;
+  double yaw0;
+  double T0, T1, T2, T3, T4, T5, T6, T7, Tend;
+  double yaw_walk1, yaw_face1, yaw_walk2, yaw_face2;
+  Pose P0, P1;  // object rest poses before and after
+  double carry_yaw_offset;
+  double lean1, lean2;
+  double dist_before;  // distance walked before this task (walk phase)
+  TimeNs te_pick = 0, te_put = 0;
+};
+
+struct Fixation {
+  double t0;
+  enum Kind { kCeiling, kBoxCentre, kNearMiss } kind;
+  Vec3 point;
+  int event = -1;  // index into events for box/near-miss fixations
+  double gap = 0;
+};
+
+Pose object_world(const ObjectSpec& o, const Vec3& base, double yaw) {
+  return {base, Quat(Eigen::AngleAxisd(yaw, Vec3::UnitY()))};
+}
+
+Target world_box(const ObjectSpec& o, const Pose& pose) {
+  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+  for (int c = 0; c < 8; ++c) {
+    Vec3 corner((c & 1) ? o.hi.x() : o.lo.x(), (c & 2) ? o.hi.y() : o.lo.y(), (c & 4) ? o.hi.z() : o.lo.z());
+    Vec3 w = pose.apply(corner);
+    lo = lo.cwiseMin(w);
+    hi = hi.cwiseMax(w);
+  }
+  return Target::box(lo, hi);
+}
+
+// Where the wrist holds an object, relative to its origin (the base centre, as in ADT): within
+// 12 cm of the origin, so the in-hand distance test (object location to wrist) sees it.
+Vec3 grip_offset(const ObjectSpec& o) { return Vec3(0, 0.5 * o.hi.y() + 0.04, 0); }
+
+// Body-frame rest pose (x left, y up, z forward), 22 SMPL joints.
+const Vec3 kRest[kBodyJoints] = {
+    {0, 0.93, 0},          {0.09, 0.88, 0},       {-0.09, 0.88, 0},      {0, 1.05, -0.01},   {0.09, 0.50, 0.01},
+    {-0.09, 0.50, 0.01},   {0, 1.19, -0.015},     {0.09, 0.08, -0.02},   {-0.09, 0.08, -0.02}, {0, 1.33, -0.02},
+    {0.10, 0.02, 0.12},    {-0.10, 0.02, 0.12},   {0, 1.50, -0.01},      {0.07, 1.43, -0.01}, {-0.07, 1.43, -0.01},
+    {0, 1.60, 0.03},       {0.18, 1.41, -0.02},   {-0.18, 1.41, -0.02},  {0.20, 1.13, -0.02}, {-0.20, 1.13, -0.02},
+    {0.21, 0.88, 0.02},    {-0.21, 0.88, 0.02}};
+
+class Scene {
+ public:
+  explicit Scene(const ScenarioOptions& o) : opt_(o), rng_(o.seed) { build(); }
+
+  const std::vector<ObjectSpec>& objects() const { return objects_; }
+  const std::vector<TruthEvent>& events() const { return events_; }
+  std::vector<TruthEvent>& events() { return events_; }
+  const std::vector<Spot>& spots() const { return spots_; }
+  double duration() const { return opt_.duration_s; }
+
+  // The body at time t (seconds since the start), world frame.
+  BodyPose body(double t) const;
+  // CPF pose (X left, Y up, Z forward) at time t.
+  Pose cpf(double t) const;
+  // Object pose at time t; `moving` is set when the object is not at rest.
+  Pose object_pose(int k, double t, bool* moving = nullptr) const;
+  // The active fixation at time t.
+  const Fixation& fixation(double t) const;
+
+ private:
+  double uniform(double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng_); }
+  void build();
+  int task_at(double t) const;
+  void pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed) const;
+  Vec3 rest_wrist_world(int side, double t) const;
+  Vec3 look_point_nominal(const Fixation& f) const;
+  double lean_at(int task, double t) const;
+  Vec3 carry_base(const Task& k, double t) const;
+
+  ScenarioOptions opt_;
+  std::mt19937_64 rng_;
+  std::vector<Spot> spots_;
+  std::vector<ObjectSpec> objects_;
+  std::vector<Task> tasks_;
+  std::vector<std::vector<int>> moves_;  // per object: its tasks, in time order
+  std::vector<Fixation> fix_;
+  std::vector<TruthEvent> events_;
+  std::vector<Pose> initial_;
+  Vec3 start_stand_;
+  double start_yaw_ = 0;
+};
+
+void Scene::build() {
+  const int n_obj = std::max(1, opt_.objects);
+  const int per_table = 6;
+  const int n_tables = std::max(3, (n_obj + 4 + per_table - 1) / per_table);
+  const double radius = std::max(2.6, n_tables * 2.4 / (2 * kPi));
+  for (int i = 0; i < n_tables; ++i) {
+    const double a = 2 * kPi * i / n_tables;
+    const Vec3 out(std::sin(a), 0, std::cos(a));
+    const Vec3 tangent(std::cos(a), 0, -std::sin(a));
+    const double height = 0.74 + 0.06 * (i % 3);
+    for (int k = 0; k < per_table; ++k) {
+      Spot s;
+      s.p = radius * out + (k - 2.5) * 0.32 * tangent + Vec3(0, height, 0);
+      s.stand = Vec3(s.p.x(), 0, s.p.z()) - 0.42 * out;
+      s.face_yaw = yaw_of(out);
+      spots_.push_back(s);
+    }
+  }
+  // Objects on random distinct spots.
+  std::vector<int> free(spots_.size());
+  for (std::size_t i = 0; i < free.size(); ++i) free[i] = static_cast<int>(i);
+  std::shuffle(free.begin(), free.end(), rng_);
+  std::vector<int> occupant(spots_.size(), -1);
+  for (int i = 0; i < n_obj; ++i) {
+    ObjectSpec o;
+    o.uid = 100000000000ull + 7919ull * static_cast<std::uint64_t>(i + 1);
+    o.name = fmt::format("object_{:02d}", i);
+    const double hx = uniform(0.03, 0.07), hz = uniform(0.03, 0.07), h = uniform(0.06, 0.16);
+    o.lo = Vec3(-hx, 0, -hz);
+    o.hi = Vec3(hx, h, hz);
+    o.spot = free[i];
+    o.yaw = uniform(-kPi, kPi);
+    occupant[o.spot] = i;
+    objects_.push_back(o);
+    initial_.push_back(object_world(o, spots_[o.spot].p, o.yaw));
+  }
+  moves_.assign(objects_.size(), {});
+
+  // Tasks: move one object to a free spot, until the recording is full.
+  start_stand_ = spots_[0].stand;
+  start_yaw_ = spots_[0].face_yaw;
+  Vec3 stand = start_stand_;
+  double yaw = start_yaw_, t = 2.5, walked = 0;
+  int last_object = -1;
+  std::vector<Pose> pose_now = initial_;
+  std::vector<int> spot_of(objects_.size());
+  for (std::size_t i = 0; i < objects_.size(); ++i) spot_of[i] = objects_[i].spot;
+  fix_.push_back({0.0, Fixation::kCeiling, Vec3(0, kCeiling, 0)});
+  while (true) {
+    Task k;
+    do {
+      k.object = static_cast<int>(rng_() % objects_.size());
+    } while (objects_.size() > 1 && k.object == last_object);
+    std::vector<int> empty;
+    for (std::size_t s = 0; s < spots_.size(); ++s)
+      if (occupant[s] < 0) empty.push_back(static_cast<int>(s));
+    k.from_spot = spot_of[k.object];
+    k.to_spot = empty[rng_() % empty.size()];
+    k.side = static_cast<int>(rng_() % 2);
+    k.stand0 = stand;
+    k.yaw0 = yaw;
+    k.dist_before = walked;
+    const Spot& a = spots_[k.from_spot];
+    const Spot& b = spots_[k.to_spot];
+    // Stand a little to the side of the spot so the reaching hand is in front of the object.
+    const Vec3 side_a = Vec3(std::cos(a.face_yaw), 0, -std::sin(a.face_yaw)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 side_b = Vec3(std::cos(b.face_yaw), 0, -std::sin(b.face_yaw)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 s1 = a.stand + side_a, s2 = b.stand + side_b;
+    k.T0 = t;
+    k.T1 = t + uniform(0.8, 2.0);
+    const double d1 = (s1 - stand).norm();
+    k.T2 = k.T1 + std::max(0.8, d1 / 1.0);
+    k.yaw_walk1 = d1 > 0.05 ? yaw_of(s1 - stand) : yaw;
+    k.yaw_face1 = a.face_yaw;
+    k.T3 = k.T2 + 0.7;   // reach
+    k.T4 = k.T3 + 0.3;   // hold, then the object starts to move
+    k.T5 = k.T4 + 0.8;   // lift, then walk
+    const double d2 = (s2 - s1).norm();
+    k.T6 = k.T5 + std::max(0.8, d2 / 1.0);
+    k.yaw_walk2 = d2 > 0.05 ? yaw_of(s2 - s1) : a.face_yaw;
+    k.yaw_face2 = b.face_yaw;
+    k.T7 = k.T6 + 0.7;   // lower; the object stops at T7
+    k.Tend = k.T7 + 1.0; // release and retract
+    if (k.Tend > opt_.duration_s - 1.0) break;
+    k.P0 = pose_now[k.object];
+    const double final_yaw = uniform(-kPi, kPi);
+    k.P1 = object_world(objects_[k.object], b.p, final_yaw);
+    k.carry_yaw_offset = wrap(std::atan2(2 * (k.P0.q.w() * k.P0.q.y()), 1 - 2 * k.P0.q.y() * k.P0.q.y()) - k.yaw_face1);
+    k.lean1 = k.lean2 = 0;  // filled below
+    tasks_.push_back(k);
+    const int ti = static_cast<int>(tasks_.size()) - 1;
+    moves_[k.object].push_back(ti);
+    occupant[k.from_spot] = -1;
+    occupant[k.to_spot] = k.object;
+    spot_of[k.object] = k.to_spot;
+    pose_now[k.object] = k.P1;
+    last_object = k.object;
+    stand = s2;
+    yaw = k.yaw_face2;
+    walked += d1 + d2;
+    t = k.Tend;
+  }
+  // Lean forward as far as needed for the shoulder to reach the grasp point (bisection).
+  for (auto& k : tasks_) {
+    auto lean_for = [&](const Vec3& stand_pt, double face, const Vec3& grasp) {
+      const Vec3 shoulder_rest = kRest[k.side == 0 ? 16 : 17];
+      const Vec3 spine1 = kRest[3];
+      auto shoulder_at = [&](double lean) {
+        Vec3 local = spine1 + rot_x(lean) * (shoulder_rest - spine1);
+        return Vec3(stand_pt.x(), 0, stand_pt.z()) + rot_y(face) * local;
+      };
+      double lo = 0, hi = 1.0;
+      if ((shoulder_at(0) - grasp).norm() <= 0.5) return 0.0;
+      for (int it = 0; it < 40; ++it) {
+        double mid = 0.5 * (lo + hi);
+        ((shoulder_at(mid) - grasp).norm() > 0.5 ? lo : hi) = mid;
+      }
+      return hi;
+    };
+    const ObjectSpec& o = objects_[k.object];
+    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
+    k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.yaw_face1, k.P0.t + grip_offset(o));
+    k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.yaw_face2, k.P1.t + grip_offset(o));
+  }
+
+  // Events and the gaze plan.
+  auto frame_time = [&](double s) {  // object rows: trajectory frames + 700 ns (as ADT writes them)
+    return kBase + static_cast<TimeNs>(std::llround(std::floor(s * opt_.traj_hz + 1e-9) * 1e6 / opt_.traj_hz)) * 1000 + 700;
+  };
+  auto next_frame_time = [&](double s) {
+    return kBase + static_cast<TimeNs>(std::llround(std::ceil(s * opt_.traj_hz - 1e-9) * 1e6 / opt_.traj_hz)) * 1000 + 700;
+  };
+  auto pick_case = [&]() -> std::string {
+    double u = uniform(0, 1);
+    if (u < opt_.unprimed_fraction) return "unprimed";
+    u -= opt_.unprimed_fraction;
+    if (u < opt_.near_in_fraction) return "near_in";
+    u -= opt_.near_in_fraction;
+    if (u < opt_.near_out_fraction) return "near_out";
+    return "hit";
+  };
+  double busy_until = 0;  // gaze plan time already used
+  for (std::size_t ti = 0; ti < tasks_.size(); ++ti) {
+    Task& k = tasks_[ti];
+    const ObjectSpec& o = objects_[k.object];
+    // The object rests until T4 (last stationary row ≤ T4) and stops at T7 (first row ≥ T7).
+    k.te_pick = frame_time(k.T4);
+    k.te_put = next_frame_time(k.T7);
+    for (int which = 0; which < 2; ++which) {
+      TruthEvent e;
+      e.object_uid = o.uid;
+      e.object = o.name;
+      e.action = which == 0 ? Action::kPick : Action::kPut;
+      e.t_event = which == 0 ? k.te_pick : k.te_put;
+      e.target = world_box(o, which == 0 ? k.P0 : k.P1);
+      e.gaze_case = pick_case();
+      const double te = ns_to_s(e.t_event - kBase);
+      const double earliest = std::max(busy_until + 0.3, which == 0 ? k.T0 + 0.2 : ns_to_s(k.te_pick - kBase) + 0.4);
+      const double latest = te - (which == 0 ? 1.0 : 0.8);
+      double tp = std::max(earliest, te - uniform(which == 0 ? 1.5 : 1.0, which == 0 ? 6.0 : 4.0));
+      if (tp > latest) tp = std::max(earliest, latest);
+      if (tp >= te - 0.2) e.gaze_case = "unprimed";  // no room to look
+      e.t_prime_planned = kBase + s_to_ns(tp);
+      const int ei = static_cast<int>(events_.size());
+      // Distractors (ceiling points) until the fixation; the event's own fixation; then ceiling.
+      auto add_ceiling = [&](double from, double to) {
+        for (double s = from; s < to; s += uniform(0.3, 1.0)) {
+          // In front of the body: the head turns, the eyes do the rest.
+          Vec3 p;
+          double yaw_b;
+          double walked, speed;
+          pelvis(s, p, yaw_b, walked, speed);
+          const double a = yaw_b + uniform(-0.8, 0.8), r = uniform(1.0, 3.0);
+          fix_.push_back({s, Fixation::kCeiling, Vec3(p.x() + r * std::sin(a), kCeiling, p.z() + r * std::cos(a))});
+        }
+      };
+      add_ceiling(std::max(busy_until, fix_.back().t0 + 0.05), tp);
+      if (e.gaze_case == "hit") {
+        fix_.push_back({tp, Fixation::kBoxCentre, e.target.center, ei});
+        busy_until = te + 0.25;
+      } else if (e.gaze_case == "near_in" || e.gaze_case == "near_out") {
+        e.planned_gap_m = e.gaze_case == "near_in" ? uniform(0.02, 0.04) : uniform(0.08, 0.12);
+        fix_.push_back({tp, Fixation::kNearMiss, e.target.center, ei, e.planned_gap_m});
+        busy_until = tp + uniform(0.4, 0.8);
+      } else {
+        busy_until = tp;
+      }
+      events_.push_back(e);
+    }
+  }
+  {
+    double s = std::max(busy_until, fix_.back().t0 + 0.05);
+    for (; s < opt_.duration_s; s += uniform(0.3, 1.0)) {
+      Vec3 p;
+      double yaw_b, walked, speed;
+      pelvis(s, p, yaw_b, walked, speed);
+      const double a = yaw_b + uniform(-0.8, 0.8), r = uniform(1.0, 3.0);
+      fix_.push_back({s, Fixation::kCeiling, Vec3(p.x() + r * std::sin(a), kCeiling, p.z() + r * std::cos(a))});
+    }
+  }
+  std::stable_sort(fix_.begin(), fix_.end(), [](const Fixation& a, const Fixation& b) { return a.t0 < b.t0; });
+}
+
+int Scene::task_at(double t) const {
+  auto it = std::upper_bound(tasks_.begin(), tasks_.end(), t, [](double v, const Task& k) { return v < k.T0; });
+  if (it == tasks_.begin()) return -1;
+  int i = static_cast<int>(it - tasks_.begin()) - 1;
+  return t < tasks_[i].Tend ? i : -2 - i;  // -2-i: idle after task i
+}
+
+void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed) const {
+  speed = 0;
+  int ti = task_at(t);
+  if (ti == -1) {
+    p = start_stand_;
+    yaw = start_yaw_;
+    walked = 0;
+    return;
+  }
+  if (ti <= -2) {
+    const Task& k = tasks_[-2 - ti];
+    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
+    p = spots_[k.to_spot].stand + side_b;
+    yaw = k.yaw_face2;
+    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
+    walked = k.dist_before + (spots_[k.from_spot].stand + side_a - k.stand0).norm() + (p - (spots_[k.from_spot].stand + side_a)).norm();
+    return;
+  }
+  const Task& k = tasks_[ti];
+  const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
+  const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
+  const Vec3 s1 = spots_[k.from_spot].stand + side_a, s2 = spots_[k.to_spot].stand + side_b;
+  auto walk = [&](const Vec3& a, const Vec3& b, double ta, double tb, double y0, double yw, double yf, double base) {
+    const double u = (t - ta) / (tb - ta);
+    const double s = smoothstep(u);
+    p = a + (b - a) * s;
+    walked = base + (b - a).norm() * s;
+    speed = (b - a).norm() * 6 * u * (1 - u) / (tb - ta);
+    const double blend = std::min(0.4, 0.5 * (tb - ta));
+    if (t < ta + blend) yaw = y0 + wrap(yw - y0) * smoothstep((t - ta) / blend);
+    else if (t > tb - blend) yaw = yw + wrap(yf - yw) * smoothstep((t - (tb - blend)) / blend);
+    else yaw = yw;
+  };
+  const double d1 = (s1 - k.stand0).norm();
+  if (t < k.T1) {
+    p = k.stand0;
+    yaw = k.yaw0;
+    walked = k.dist_before;
+  } else if (t < k.T2) {
+    walk(k.stand0, s1, k.T1, k.T2, k.yaw0, k.yaw_walk1, k.yaw_face1, k.dist_before);
+  } else if (t < k.T5) {
+    p = s1;
+    yaw = k.yaw_face1;
+    walked = k.dist_before + d1;
+  } else if (t < k.T6) {
+    walk(s1, s2, k.T5, k.T6, k.yaw_face1, k.yaw_walk2, k.yaw_face2, k.dist_before + d1);
+  } else {
+    p = s2;
+    yaw = k.yaw_face2;
+    walked = k.dist_before + d1 + (s2 - s1).norm();
+  }
+}
+
+double Scene::lean_at(int ti, double t) const {
+  if (ti < 0) return 0;
+  const Task& k = tasks_[ti];
+  if (t < k.T2) return 0;
+  if (t < k.T3) return k.lean1 * smoothstep((t - k.T2) / (k.T3 - k.T2));
+  if (t < k.T4) return k.lean1;
+  if (t < k.T5) return k.lean1 * (1 - smoothstep((t - k.T4) / (k.T5 - k.T4)));
+  if (t < k.T6) return 0;
+  if (t < k.T7) return k.lean2 * smoothstep((t - k.T6) / (k.T7 - k.T6));
+  if (t < k.T7 + 0.3) return k.lean2;
+  return k.lean2 * (1 - smoothstep((t - k.T7 - 0.3) / (k.Tend - k.T7 - 0.3)));
+}
+
+// Where the carried object's base is while walking: in front of the body, on the hand's side.
+Vec3 Scene::carry_base(const Task& k, double t) const {
+  Vec3 p;
+  double yaw, walked, speed;
+  pelvis(t, p, yaw, walked, speed);
+  const Vec3 local((k.side == 0 ? 0.17 : -0.17), 0.95, 0.30);
+  return Vec3(p.x(), 0, p.z()) + rot_y(yaw) * local;
+}
+
+Pose Scene::object_pose(int idx, double t, bool* moving) const {
+  if (moving) *moving = false;
+  Pose rest = initial_[idx];
+  for (int ti : moves_[idx]) {
+    const Task& k = tasks_[ti];
+    if (t <= k.T4) return rest;
+    if (t >= k.T7) {
+      rest = k.P1;
+      continue;
+    }
+    if (moving) *moving = true;
+    double walk_yaw;
+    {
+      Vec3 p;
+      double walked, speed;
+      pelvis(t, p, walk_yaw, walked, speed);
+    }
+    const double carry_yaw = walk_yaw + k.carry_yaw_offset;
+    const Quat q_carry(Eigen::AngleAxisd(carry_yaw, Vec3::UnitY()));
+    if (t < k.T5) {  // lift: fast start
+      const double s = ease_out((t - k.T4) / (k.T5 - k.T4));
+      const Vec3 to = carry_base(k, k.T5);
+      return {k.P0.t + (to - k.P0.t) * s, k.P0.q.slerp(s, q_carry)};
+    }
+    if (t < k.T6) return {carry_base(k, t), q_carry};
+    const double s = ease_in((t - k.T6) / (k.T7 - k.T6));  // lower: abrupt stop
+    const Vec3 from = carry_base(k, k.T6);
+    return {from + (k.P1.t - from) * s, q_carry.slerp(s, k.P1.q)};
+  }
+  return rest;
+}
+
+Vec3 Scene::rest_wrist_world(int side, double t) const {
+  Vec3 p;
+  double yaw, walked, speed;
+  pelvis(t, p, yaw, walked, speed);
+  const double phase = 2 * kPi * walked / 1.3;
+  const double amp = std::min(1.0, speed / 1.0);
+  Vec3 local = kRest[side == 0 ? 20 : 21];
+  local.z() += (side == 0 ? -0.12 : 0.12) * std::sin(phase) * amp;
+  return Vec3(p.x(), 0, p.z()) + rot_y(yaw) * local;
+}
+
+BodyPose Scene::body(double t) const {
+  Vec3 p;
+  double yaw, walked, speed;
+  pelvis(t, p, yaw, walked, speed);
+  const double phase = 2 * kPi * walked / 1.3;
+  const double amp = std::min(1.0, speed / 1.0);
+  BodyPose local;
+  for (int j = 0; j < kBodyJoints; ++j) local[j] = kRest[j];
+  // Legs: thigh swing about the hip, knee bend; the pelvis bobs a little.
+  for (int side = 0; side < 2; ++side) {
+    const int hip = side == 0 ? 1 : 2, knee = side == 0 ? 4 : 5, ankle = side == 0 ? 7 : 8, foot = side == 0 ? 10 : 11;
+    const double swing = 0.35 * std::sin(phase + (side == 0 ? 0 : kPi)) * amp;
+    const double bend = 0.6 * std::max(0.0, std::sin(phase + (side == 0 ? 0 : kPi) + 1.2)) * amp;
+    const Vec3 k = local[hip] + rot_x(-swing) * Vec3(0, -0.38, 0);
+    const Vec3 a = k + rot_x(-(swing - bend)) * Vec3(0, -0.42, 0);
+    local[knee] = k;
+    local[ankle] = Vec3(a.x(), std::max(a.y(), 0.08), a.z());
+    local[foot] = local[ankle] + Vec3(side == 0 ? 0.01 : -0.01, -0.06, 0.12);
+  }
+  const double bob = 0.015 * std::cos(2 * phase) * amp;
+  for (int j : {0, 1, 2, 3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21}) local[j].y() += bob;
+  // Upper body leans forward about spine1 when reaching low.
+  const int ti = task_at(t);
+  const double lean = lean_at(ti, t);
+  if (lean > 0)
+    for (int j : {6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21})
+      local[j] = local[3] + rot_x(lean) * (local[j] - local[3]);
+  // Head turns toward where the eyes look (the CPF pose carries the same rotation).
+  BodyPose w;
+  const Eigen::Matrix3d r = rot_y(yaw);
+  const Vec3 base(p.x(), 0, p.z());
+  for (int j = 0; j < kBodyJoints; ++j) w[j] = base + r * local[j];
+  const Pose head = cpf(t);
+  w[15] = w[12] + head.q * Vec3(0, 0.10, 0.03);
+  // Arms: the reaching hand follows the plan; the other hangs and swings.
+  for (int side = 0; side < 2; ++side) {
+    const int sh = side == 0 ? 16 : 17, el = side == 0 ? 18 : 19, wr = side == 0 ? 20 : 21;
+    Vec3 wrist = rest_wrist_world(side, t);
+    if (lean > 0) wrist = base + r * (local[3] + rot_x(lean) * (r.transpose() * (wrist - base) - local[3]));
+    if (ti >= 0 && tasks_[ti].side == side) {
+      const Task& k = tasks_[ti];
+      const ObjectSpec& o = objects_[k.object];
+      const Vec3 grip = grip_offset(o);
+      const Vec3 grasp0 = k.P0.t + grip, grasp1 = k.P1.t + grip;
+      if (t >= k.T2 && t < k.T3) wrist = wrist + (grasp0 - wrist) * min_jerk((t - k.T2) / (k.T3 - k.T2));
+      else if (t >= k.T3 && t < k.T4) wrist = grasp0;
+      else if (t >= k.T4 && t < k.T7) wrist = object_pose(k.object, t).t + grip;
+      else if (t >= k.T7 && t < k.T7 + 0.3) wrist = grasp1;
+      else if (t >= k.T7 + 0.3) wrist = grasp1 + (wrist - grasp1) * min_jerk((t - k.T7 - 0.3) / (k.Tend - k.T7 - 0.3));
+    }
+    // Two-bone arm: elbow from the shoulder-wrist distance, bending down and out.
+    const Vec3 s = w[sh];
+    Vec3 d = wrist - s;
+    const double L1 = 0.28, L2 = 0.27;
+    double dist = std::max(1e-6, d.norm());
+    if (dist > L1 + L2) {
+      wrist = s + d * ((L1 + L2) / dist);
+      d = wrist - s;
+      dist = L1 + L2;
+    }
+    const Vec3 dir = d / dist;
+    const double a = (L1 * L1 - L2 * L2 + dist * dist) / (2 * dist);
+    const double h = std::sqrt(std::max(0.0, L1 * L1 - a * a));
+    Vec3 pole = Vec3(0, -1, 0) + r * Vec3(side == 0 ? 0.5 : -0.5, 0, -0.3);
+    pole = (pole - pole.dot(dir) * dir);
+    if (pole.norm() < 1e-6) pole = r * Vec3(side == 0 ? 1 : -1, 0, 0);
+    w[el] = s + a * dir + h * pole.normalized();
+    w[wr] = wrist;
+  }
+  return w;
+}
+
+const Fixation& Scene::fixation(double t) const {
+  auto it = std::upper_bound(fix_.begin(), fix_.end(), t, [](double v, const Fixation& f) { return v < f.t0; });
+  return it == fix_.begin() ? fix_.front() : *(it - 1);
+}
+
+Vec3 Scene::look_point_nominal(const Fixation& f) const { return f.point; }
+
+Pose Scene::cpf(double t) const {
+  // Head angles toward the current fixation, blended from the previous one over 0.25 s.
+  Vec3 p;
+  double yaw, walked, speed;
+  pelvis(t, p, yaw, walked, speed);
+  const Vec3 eye_level(p.x(), 1.66, p.z());
+  auto head_angles = [&](const Fixation& f, double& hy, double& hp) {
+    const Vec3 d = look_point_nominal(f) - eye_level;
+    const double ty = yaw_of(d);
+    const double tp = std::atan2(-d.y(), std::hypot(d.x(), d.z()));  // down positive
+    hy = yaw + std::clamp(wrap(ty - yaw), -1.6, 1.6) * 0.85;
+    hp = std::clamp(tp * 0.7, -0.6, 0.9);
+  };
+  auto it = std::upper_bound(fix_.begin(), fix_.end(), t, [](double v, const Fixation& f) { return v < f.t0; });
+  const Fixation& cur = it == fix_.begin() ? fix_.front() : *(it - 1);
+  double hy, hp;
+  head_angles(cur, hy, hp);
+  if (it != fix_.begin() && it - 1 != fix_.begin()) {
+    const Fixation& prev = *(it - 2);
+    const double u = (t - cur.t0) / 0.25;
+    if (u < 1) {
+      double py, pp;
+      head_angles(prev, py, pp);
+      const double s = smoothstep(u);
+      hy = py + wrap(hy - py) * s;
+      hp = pp + (hp - pp) * s;
+    }
+  }
+  const int ti = task_at(t);
+  const double lean = lean_at(ti, t);
+  const Eigen::Matrix3d r = rot_y(hy) * rot_x(hp + lean);
+  // Neck pivot at the body's neck; the CPF sits above and in front of it.
+  const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (kRest[3] + rot_x(lean) * (kRest[12] - kRest[3]));
+  return {neck + r * Vec3(0, 0.14, 0.10), Quat(r).normalized()};
+}
+
+// ---------------------------------------------------------------------------- writing
+
+void write_json(const fs::path& p, const json& j) {
+  std::ofstream out(p);
+  out << j.dump(2) << "\n";
+  if (!out) throw std::runtime_error(fmt::format("{}: write failed", p.string()));
+}
+
+class File {
+ public:
+  explicit File(const fs::path& p) : path_(p.string()), f_(std::fopen(path_.c_str(), "wb")) {
+    if (!f_) throw std::runtime_error(fmt::format("{}: cannot create", path_));
+    buf_.reserve(1 << 20);
+  }
+  ~File() {
+    if (f_) std::fclose(f_);
+  }
+  std::string& buf() { return buf_; }
+  void maybe_flush() {
+    if (buf_.size() > (1 << 20) - 4096) flush();
+  }
+  void flush() {
+    if (!buf_.empty() && std::fwrite(buf_.data(), 1, buf_.size(), f_) != buf_.size())
+      throw std::runtime_error(fmt::format("{}: write failed", path_));
+    buf_.clear();
+  }
+  void close() {
+    flush();
+    if (std::fclose(f_) != 0) throw std::runtime_error(fmt::format("{}: close failed", path_));
+    f_ = nullptr;
+  }
+
+ private:
+  std::string path_;
+  std::FILE* f_;
+  std::string buf_;
+};
+
+template <class... A>
+void put(File& f, fmt::format_string<A...> s, A&&... a) {
+  fmt::format_to(std::back_inserter(f.buf()), s, std::forward<A>(a)...);
+  f.maybe_flush();
+}
+
+// ADT's 51-joint skeleton from the 22 joints (fingers near the hands); the reader maps it back.
+std::vector<Vec3> to_adt51(const BodyPose& b) {
+  std::vector<Vec3> j(51);
+  j[0] = b[0]; j[1] = b[3]; j[2] = b[9]; j[3] = b[12]; j[4] = b[15];
+  j[5] = b[13]; j[6] = b[16]; j[7] = b[18]; j[8] = b[20];
+  j[24] = b[14]; j[25] = b[17]; j[26] = b[19]; j[27] = b[21];
+  const Vec3 lf = (b[20] - b[18]).normalized(), rf = (b[21] - b[19]).normalized();
+  for (int k = 0; k < 15; ++k) {
+    j[9 + k] = b[20] + lf * (0.03 + 0.02 * (k % 3)) + Vec3(0.005 * (k / 3), 0, 0);
+    j[28 + k] = b[21] + rf * (0.03 + 0.02 * (k % 3)) - Vec3(0.005 * (k / 3), 0, 0);
+  }
+  j[43] = b[1]; j[44] = b[4]; j[45] = b[7]; j[46] = b[10];
+  j[47] = b[2]; j[48] = b[5]; j[49] = b[8]; j[50] = b[11];
+  return j;
+}
+
+}  // namespace
+
+ScenarioSummary write_scenario(const ScenarioOptions& opt) {
+  if (opt.out_dir.empty()) throw std::runtime_error("scenario: no output folder");
+  if (opt.traj_hz <= 0 || opt.gaze_hz <= 0 || opt.body_hz <= 0 || opt.duration_s <= 0)
+    throw std::runtime_error("scenario: rates and duration must be positive");
+  Scene scene(opt);
+  ScenarioSummary sum;
+  fs::path final_dir(opt.out_dir);
+  fs::path dir = fs::path(opt.out_dir + fmt::format(".partial-{}", ::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const Pose device_T_cpf = aria::default_device_T_cpf();
+  const Pose cpf_T_device = device_T_cpf.inverse();
+
+  // Trajectory rows (T_world_device) and object rows on the trajectory's frames.
+  File traj(dir / "aria_trajectory.csv");
+  put(traj, "graph_uid,tracking_timestamp_us,utc_timestamp_ns,tx_world_device,ty_world_device,tz_world_device,"
+            "qx_world_device,qy_world_device,qz_world_device,qw_world_device,device_linear_velocity_x_device,"
+            "device_linear_velocity_y_device,device_linear_velocity_z_device,angular_velocity_x_device,"
+            "angular_velocity_y_device,angular_velocity_z_device,gravity_x_world,gravity_y_world,gravity_z_world,"
+            "quality_score\n");
+  File objs(dir / "scene_objects.csv");
+  put(objs, "object_uid,timestamp[ns],t_wo_x[m],t_wo_y[m],t_wo_z[m],q_wo_w,q_wo_x,q_wo_y,q_wo_z\n");
+  const auto frames = static_cast<std::int64_t>(std::floor(opt.duration_s * opt.traj_hz));
+  std::vector<PoseSample> rows;  // kept only for the gaze interpolation window
+  std::vector<bool> was_moving(scene.objects().size(), true);
+  auto traj_us = [&](std::int64_t k) { return kBase / 1000 + static_cast<TimeNs>(std::llround(k * 1e6 / opt.traj_hz)); };
+  auto write_traj = [&](std::int64_t k) {
+    const double t = (traj_us(k) * 1000 - kBase) * 1e-9;
+    const Pose world_T_device = scene.cpf(t) * cpf_T_device;
+    PoseSample s{traj_us(k) * 1000, world_T_device};
+    const Quat& q = s.world_T_device.q;
+    put(traj, "primereach-scenario,{},-1,{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},0,0,0,0,0,0,0,-9.81,0,1\n",
+        traj_us(k), s.world_T_device.t.x(), s.world_T_device.t.y(), s.world_T_device.t.z(), q.x(), q.y(), q.z(), q.w());
+    const TimeNs ts = traj_us(k) * 1000 + 700;
+    const double to = (ts - kBase) * 1e-9;
+    for (std::size_t i = 0; i < scene.objects().size(); ++i) {
+      bool moving = false;
+      const Pose p = scene.object_pose(static_cast<int>(i), to, &moving);
+      // "motion" mode: rows while moving and one on each side of a rest (the reader interpolates).
+      bool next_moving = false;
+      scene.object_pose(static_cast<int>(i), to + 1.0 / opt.traj_hz, &next_moving);
+      if (!opt.object_rows_always && !moving && !was_moving[i] && !next_moving && k != 0 && k != frames - 1) continue;
+      was_moving[i] = moving;
+      put(objs, "{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n", scene.objects()[i].uid, ts, p.t.x(),
+          p.t.y(), p.t.z(), p.q.w(), p.q.x(), p.q.y(), p.q.z());
+      ++sum.object_rows;
+    }
+    ++sum.frames;
+    return s;
+  };
+
+  // Gaze rows, 3 µs before trajectory rows (as ADT); ground truth evaluated on the written rays.
+  File gaze(dir / "eyegaze.csv");
+  put(gaze, "tracking_timestamp_us,yaw_rads_cpf,pitch_rads_cpf,depth_m,yaw_low_rads_cpf,pitch_low_rads_cpf,"
+            "yaw_high_rads_cpf,pitch_high_rads_cpf\n");
+  auto& events = scene.events();
+  std::vector<bool> primed(events.size(), false);
+  std::vector<double> min_gap(events.size(), 1e9);
+  std::size_t first_open = 0;
+  const auto n_gaze = static_cast<std::int64_t>(std::floor(opt.duration_s * opt.gaze_hz));
+  std::int64_t next_traj = 0;
+  for (std::int64_t g = 0; g < n_gaze; ++g) {
+    const TimeNs tg_us = kBase / 1000 + static_cast<TimeNs>(std::llround(g * 1e6 / opt.gaze_hz)) - 3;
+    const TimeNs tg = tg_us * 1000;
+    while (next_traj < frames && (rows.empty() || rows.back().t < tg)) {
+      rows.push_back(write_traj(next_traj++));
+      if (rows.size() > 4) rows.erase(rows.begin());
+    }
+    if (rows.empty() || tg > rows.back().t) break;
+    // The pose the reader will interpolate for this sample.
+    Pose world_T_device;
+    if (tg <= rows.front().t) {
+      world_T_device = rows.front().world_T_device;
+    } else {
+      std::size_t i = 1;
+      while (rows[i].t < tg) ++i;
+      world_T_device = interpolate(rows[i - 1].world_T_device, rows[i].world_T_device, weight(rows[i - 1].t, rows[i].t, tg));
+    }
+    const Pose world_T_cpf = world_T_device * device_T_cpf;
+    const double t = (tg - kBase) * 1e-9;
+    const Fixation& f = scene.fixation(t);
+    const Vec3 o = world_T_cpf.t;
+    Vec3 look = f.point;
+    if (f.kind == Fixation::kNearMiss) {
+      // Aim beside the box so that the gap to its surface is exactly the planned one.
+      const Target& box = events[f.event].target;
+      const Vec3 v = box.center - o;
+      Vec3 side = Vec3::UnitY().cross(v);
+      side = side.norm() > 1e-9 ? side.normalized() : Vec3::UnitX();
+      double lo = 0, hi = 0.6;
+      for (int it = 0; it < 60; ++it) {
+        const double b = 0.5 * (lo + hi);
+        const Vec3 d = (std::cos(b) * v.normalized() + std::sin(b) * side).normalized();
+        (gt_hit(o, d, box.min, box.max) || gt_gap(o, d, box.min, box.max, nullptr) < f.gap ? lo : hi) = b;
+      }
+      look = o + (std::cos(hi) * v.normalized() + std::sin(hi) * side).normalized() * v.norm();
+    }
+    Vec3 dir_cpf = world_T_cpf.q.conjugate() * (look - o).normalized();
+    if (dir_cpf.z() < 0.1) dir_cpf.z() = 0.1;  // eyes cannot look behind; the truth uses what is written
+    const double yaw = std::atan(dir_cpf.x() / dir_cpf.z()), pitch = std::atan(dir_cpf.y() / dir_cpf.z());
+    const std::string ys = fmt::format("{:.12f}", yaw), ps = fmt::format("{:.12f}", pitch);
+    put(gaze, "{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", tg_us, ys, ps, (look - o).norm(), yaw - 0.02, pitch - 0.02,
+        yaw + 0.02, pitch + 0.02);
+    ++sum.gaze_samples;
+    // Ground truth on the ray as the reader will rebuild it from the written angles.
+    const double yr = std::stod(ys), pr_ = std::stod(ps);
+    const Vec3 d = (world_T_cpf.q * aria::gaze_dir_from_yaw_pitch(yr, pr_)).normalized();
+    while (first_open < events.size() && events[first_open].t_event < tg) ++first_open;
+    for (std::size_t e = first_open; e < events.size(); ++e) {
+      auto& ev = events[e];
+      if (ev.t_event - s_to_ns(opt.window_s) > tg) break;  // events are in time order
+      bool front = false;
+      const bool hit = gt_hit(o, d, ev.target.min, ev.target.max);
+      const double gap = hit ? 0.0 : gt_gap(o, d, ev.target.min, ev.target.max, &front);
+      if (!hit && front) min_gap[e] = std::min(min_gap[e], gap);
+      if (hit) min_gap[e] = 0;
+      if (!primed[e] && (hit || (gap <= opt.near_miss_m && front))) {
+        primed[e] = true;
+        ev.primed = true;
+        ev.t_prime = tg;
+        ev.hit = hit;
+      }
+    }
+  }
+  while (next_traj < frames) rows.push_back(write_traj(next_traj++)), rows.erase(rows.begin());
+  for (std::size_t e = 0; e < events.size(); ++e) events[e].min_gap_m = min_gap[e] > 1e8 ? -1 : min_gap[e];
+  traj.close();
+  objs.close();
+  gaze.close();
+
+  // Body: ADT 51-joint skeleton frames, 4.3 ms after the first pose (as the ADT sample).
+  {
+    File skel(dir / "Skeleton_T.json");
+    put(skel, "{{\n  \"dt_optitrack_minus_device_ns\": {{\"PRIMEREACH0001\": 0}},\n  \"frames\": [\n");
+    const auto n_body = static_cast<std::int64_t>(std::floor((opt.duration_s - 0.01) * opt.body_hz));
+    for (std::int64_t j = 0; j < n_body; ++j) {
+      const TimeNs tb = kBase + 4'300'000 + static_cast<TimeNs>(std::llround(j * 1e9 / opt.body_hz));
+      const auto joints = to_adt51(scene.body((tb - kBase) * 1e-9));
+      put(skel, "    {{\"markers\": [], \"joints\": [");
+      for (int i = 0; i < 51; ++i)
+        put(skel, "{}[{:.6f}, {:.6f}, {:.6f}]", i ? ", " : "", joints[i].x(), joints[i].y(), joints[i].z());
+      put(skel, "], \"timestamp_ns\": {}}}{}\n", tb, j + 1 < n_body ? "," : "");
+      ++sum.body_frames;
+    }
+    put(skel, "  ]\n}}\n");
+    skel.close();
+  }
+
+  // Static tables, object boxes and instances.
+  {
+    File box(dir / "3d_bounding_box.csv");
+    put(box, "object_uid,timestamp[ns],p_local_obj_xmin[m],p_local_obj_xmax[m],p_local_obj_ymin[m],p_local_obj_ymax[m],"
+             "p_local_obj_zmin[m],p_local_obj_zmax[m]\n");
+    json inst = json::object();
+    for (const auto& o : scene.objects()) {
+      put(box, "{},-1,{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", o.uid, o.lo.x(), o.hi.x(), o.lo.y(), o.hi.y(), o.lo.z(),
+          o.hi.z());
+      inst[std::to_string(o.uid)] = {{"instance_id", o.uid}, {"instance_name", o.name}, {"prototype_name", "box"},
+                                     {"category", "box"}, {"category_uid", 1}, {"motion_type", "dynamic"},
+                                     {"instance_type", "object"}, {"rigidity", "rigid"},
+                                     {"rotational_symmetry", {{"is_annotated", false}}},
+                                     {"canonical_pose", {{"up_vector", {0, 1, 0}}, {"front_vector", {0, 0, 1}}}}};
+    }
+    inst["1"] = {{"instance_id", 1}, {"instance_name", "Skeleton_T"}, {"prototype_name", "human"}, {"category", "human"},
+                 {"category_uid", 0}, {"motion_type", "dynamic"}, {"instance_type", "human"}, {"rigidity", "deformable"}};
+    box.close();
+    write_json(dir / "instances.json", inst);
+  }
+  write_json(dir / "skeleton_aria_association.json",
+             {{"SkeletonMetadata", {{{"AssociatedDeviceSerial", "PRIMEREACH0001"}, {"SkeletonId", 1}, {"SkeletonName", "Skeleton_T"}}}}});
+  write_json(dir / "metadata.json", {{"serial", "PRIMEREACH0001"}, {"scene", "generated"}, {"is_multi_person", false},
+                                     {"num_skeletons", 1}, {"gt_time_domain", "DEVICE_CAPTURE"},
+                                     {"dataset_name", "primereach_generated"}, {"dataset_version", "1.0"}});
+  json evs = json::array();
+  for (const auto& e : events) {
+    evs.push_back({{"object_uid", e.object_uid}, {"object", e.object}, {"action", to_string(e.action)},
+                   {"t_event_ns", e.t_event}, {"gaze_case", e.gaze_case}, {"planned_gap_m", e.planned_gap_m},
+                   {"primed", e.primed}, {"t_prime_ns", e.t_prime}, {"t_prime_planned_ns", e.t_prime_planned},
+                   {"hit", e.hit}, {"min_gap_m", e.min_gap_m},
+                   {"target_min", {e.target.min.x(), e.target.min.y(), e.target.min.z()}},
+                   {"target_max", {e.target.max.x(), e.target.max.y(), e.target.max.z()}}});
+  }
+  write_json(dir / "ground_truth.json",
+             {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
+              {"objects", opt.objects}, {"traj_hz", opt.traj_hz}, {"gaze_hz", opt.gaze_hz}, {"body_hz", opt.body_hz},
+              {"window_s", opt.window_s}, {"near_miss_m", opt.near_miss_m},
+              {"definition", "t_prime = first written gaze sample in [t_event - window, t_event] whose ray hits the "
+                             "target box or passes within near_miss_m of it (object in front)"},
+              {"events", evs}});
+  std::error_code ec;
+  fs::remove_all(final_dir, ec);
+  fs::rename(dir, final_dir);
+  sum.events = events;
+  return sum;
+}
+
+std::vector<TruthEvent> read_ground_truth(const std::string& recording_dir) {
+  std::ifstream in(fs::path(recording_dir) / "ground_truth.json");
+  if (!in) throw std::runtime_error(recording_dir + ": no ground_truth.json");
+  auto j = nlohmann::json::parse(in);
+  std::vector<TruthEvent> out;
+  for (const auto& e : j.at("events")) {
+    TruthEvent t;
+    t.object_uid = e.at("object_uid").get<std::uint64_t>();
+    t.object = e.at("object").get<std::string>();
+    t.action = e.at("action").get<std::string>() == "pick" ? Action::kPick : Action::kPut;
+    t.t_event = e.at("t_event_ns").get<TimeNs>();
+    t.gaze_case = e.at("gaze_case").get<std::string>();
+    t.planned_gap_m = e.at("planned_gap_m").get<double>();
+    t.primed = e.at("primed").get<bool>();
+    t.t_prime = e.at("t_prime_ns").get<TimeNs>();
+    t.t_prime_planned = e.at("t_prime_planned_ns").get<TimeNs>();
+    t.hit = e.at("hit").get<bool>();
+    t.min_gap_m = e.at("min_gap_m").get<double>();
+    auto lo = e.at("target_min"), hi = e.at("target_max");
+    t.target = Target::box(Vec3(lo[0], lo[1], lo[2]), Vec3(hi[0], hi[1], hi[2]));
+    out.push_back(t);
+  }
+  return out;
+}
+
+}  // namespace pr::sim
