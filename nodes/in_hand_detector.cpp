@@ -12,6 +12,7 @@ InHandDetector::InHandDetector(const Params& p)
       angular_threshold_(p.real("angular_threshold", 0.3)),
       box_distance_(p.str("distance", "center") == "box"),
       search_(s_to_ns(p.real("search_s", 1.0))),
+      max_hand_lag_(s_to_ns(p.real("max_hand_lag_s", 30.0))),
       hands_mode_(p.str("hands", "auto")) {
   std::string d = p.str("distance", "center");
   if (d != "center" && d != "box") throw ConfigError("in_hand_detector: distance must be center or box");
@@ -88,7 +89,8 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
         std::size_t m = i;
         for (std::size_t k = std::max(lo, tr.base + 1); k <= hi; ++k)
           if (frame(tr, k).speed > speed_threshold_ || frame(tr, k).ang_speed > angular_threshold_) { m = k; break; }
-        tr.candidates.push_back({Action::kPick, m > tr.base ? m - 1 : m});
+        const Frame& rest = frame(tr, m > tr.base ? m - 1 : m);
+        tr.candidates.push_back({Action::kPick, rest.t, rest.pose});
       } else {
         // The smoothed state turns stationary up to 3 frames after the object arrives: look back.
         std::size_t f = i;
@@ -98,7 +100,7 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
             if (frame(tr, j).speed > speed_threshold_ || frame(tr, j).ang_speed > angular_threshold_) still = false;
           if (still) { f = k; break; }
         }
-        tr.candidates.push_back({Action::kPut, f});
+        tr.candidates.push_back({Action::kPut, frame(tr, f).t, frame(tr, f).pose});
       }
     }
     tr.last_state = moving;
@@ -110,7 +112,7 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
     int n = near_at(s, tr, f);
     if (n < 0) {
       // Hands may lag the objects a little; a hand stream that stopped must not hold frames forever.
-      if (!at_end && tr.frames.back().t - f.t < 5 * search_) break;
+      if (!at_end && tr.frames.back().t - f.t < max_hand_lag_) break;
       n = 0;
     }
     f.near = n;
@@ -123,32 +125,30 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
   const TimeNs known_until = tr.neared > tr.base ? frame(tr, tr.neared - 1).t : kNoTime;
   std::vector<Candidate> keep;
   for (const auto& c : tr.candidates) {
-    const Frame& f = frame(tr, c.frame);
-    if (!at_end && (known_until == kNoTime || known_until < f.t + search_)) {
+    if (!at_end && (known_until == kNoTime || known_until < c.t + search_)) {
       keep.push_back(c);
       continue;
     }
     const auto& marks = c.action == Action::kPick ? tr.onsets : tr.offsets;
     bool confirmed = std::any_of(marks.begin(), marks.end(),
-                                 [&](TimeNs t) { return std::llabs(t - f.t) <= search_; });
+                                 [&](TimeNs t) { return std::llabs(t - c.t) <= search_; });
     if (!confirmed) continue;
     Event e;
-    e.t_event = f.t;
+    e.t_event = c.t;
     e.action = c.action;
     e.object_uid = tr.info.uid;
     e.object = tr.info.name.empty() ? std::to_string(tr.info.uid) : tr.info.name;
-    e.key = fmt::format("{}@{}", tr.info.uid, f.t);
-    e.target = target_of(tr, f.pose);
-    e.source = type();
+    e.key = fmt::format("{}@{}", tr.info.uid, c.t);
+    e.target = target_of(tr, c.pose);
+    e.source = "in_hand";
     events.push_back(std::move(e));
     (c.action == Action::kPick ? s.picks : s.puts)++;
   }
   tr.candidates = std::move(keep);
   // Keep only what pending decisions and the smoother still need.
   TimeNs horizon = known_until == kNoTime ? kNoTime : known_until - 3 * search_;
-  while (tr.frames.size() > 8 && horizon != kNoTime && tr.frames.front().t < horizon &&
-         tr.base + 4 < tr.smoothed && tr.base + 1 < tr.neared &&
-         std::all_of(tr.candidates.begin(), tr.candidates.end(), [&](const Candidate& c) { return c.frame > tr.base; })) {
+  while (tr.frames.size() > 8 && horizon != kNoTime && tr.frames.front().t < horizon && tr.base + 4 < tr.smoothed &&
+         tr.base + 1 < tr.neared) {
     tr.frames.pop_front();
     ++tr.base;
   }
@@ -161,10 +161,13 @@ void InHandDetector::advance(StreamId sid, State& s, bool at_end, Emitter& out) 
   std::vector<Event> events;
   for (auto& [uid, tr] : s.tracks) advance_track(s, tr, at_end, events);
   if (!s.hands.empty()) {
-    TimeNs oldest_needed = s.hand_watermark;
+    // Keep the hands that object frames not yet seen, or not yet decided, may still need.
+    TimeNs oldest_needed = s.object_watermark == kNoTime ? s.hand_watermark - max_hand_lag_
+                                                         : std::min(s.hand_watermark, s.object_watermark);
     for (const auto& [uid, tr] : s.tracks)
       if (tr.neared < tr.base + tr.frames.size())
         oldest_needed = std::min(oldest_needed, tr.frames[tr.neared - tr.base].t);
+    oldest_needed = std::max(oldest_needed, s.hand_watermark - max_hand_lag_);
     while (s.hands.size() > 2 && s.hands[1].t < oldest_needed - 200'000'000) s.hands.pop_front();
   }
   if (events.empty()) return;
@@ -214,6 +217,7 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
           f.ang_speed = f.pose.q.angularDistance(prev.pose.q) / dt;
         }
         tr.frames.push_back(f);
+        s.object_watermark = std::max(s.object_watermark == kNoTime ? o.t : s.object_watermark, o.t);
       }
       advance(sid, s, false, out);
       return;

@@ -15,7 +15,8 @@
 // Thresholds the paper does not give are defaults here (flagged in curation.md §7).
 //
 // Parameters: hand_threshold_m = 0.15, distance = center|box, speed_threshold = 0.05,
-//             angular_threshold = 0.3, search_s = 1, hands = auto|body|hands
+//             angular_threshold = 0.3, search_s = 1, hands = auto|body|hands,
+//             max_hand_lag_s = 30 (object frames wait this long for hand data, then count as "no hand")
 // Counters on EndOfStream: in_hand_detector.{picks, puts, objects}
 #include <deque>
 #include <map>
@@ -42,7 +43,8 @@ class InHandDetector : public Node {
   };
   struct Candidate {
     Action action;
-    std::size_t frame;  // index of the t_e frame (absolute, see Track::base)
+    TimeNs t;   // t_e
+    Pose pose;  // the object's rest pose at t_e
   };
   struct Track {
     ObjectInfo info;
@@ -65,6 +67,7 @@ class InHandDetector : public Node {
     std::map<std::uint64_t, Track> tracks;  // ordered: deterministic output
     std::deque<HandPoints> hands;
     TimeNs hand_watermark = kNoTime;
+    TimeNs object_watermark = kNoTime;  // newest object sample seen
     bool hands_possible = true;
     std::int64_t picks = 0, puts = 0;
   };
@@ -78,7 +81,7 @@ class InHandDetector : public Node {
 
   double hand_threshold_, speed_threshold_, angular_threshold_;
   bool box_distance_;
-  TimeNs search_;
+  TimeNs search_, max_hand_lag_;
   std::string hands_mode_;
   std::unordered_map<StreamId, State> streams_;
 };

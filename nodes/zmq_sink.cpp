@@ -75,13 +75,12 @@ void ZmqSink::run() {
       queue_.pop_front();
       cv_.notify_all();
     }
-    // Retry in short slices so a vanished peer is noticed after timeout_s.
+    // Blocking sends that time out in short slices, so a vanished peer is noticed after timeout_s.
     auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s_);
     bool ok = false;
-    while (!ok) {
+    for (;;) {
       try {
-        auto r = sock.send(zmq::buffer(m.header), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-        if (r) {
+        if (sock.send(zmq::buffer(m.header), zmq::send_flags::sndmore)) {
           sock.send(zmq::buffer(m.payload), zmq::send_flags::none);  // the second frame follows atomically
           ok = true;
           break;
@@ -99,7 +98,6 @@ void ZmqSink::run() {
                                endpoint_, timeout_s_, sent_);
         break;
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     std::lock_guard<std::mutex> lock(m_);
     if (!ok) {
