@@ -17,7 +17,8 @@ namespace {
 constexpr std::size_t kBuf = 1 << 20;  // CsvReader's internal buffer size
 
 std::string csv_file(const std::string& name, const std::string& text) {
-  const std::string path = test::temp_dir("csv") + "/" + name;
+  static const std::string dir = test::temp_dir("csv");  // temp_dir() empties the folder: once only
+  const std::string path = dir + "/" + name;
   test::write_text(path, text);
   return path;
 }
@@ -219,9 +220,9 @@ TEST(Csv, RealRejectsNonFiniteAndGarbage) {
       csv_file("real.csv", "x,depth_m\n1,nan\n2,inf\n3,abc\n4,-INF\n5,1e999\n6,1.5x\n7,\n8,0x10\n9,NaN\n10, 1.5 \n11,+2\n12,-1.25e-3\n");
   CsvReader r(path);
   const int d = r.require("depth_m");
-  for (int line = 2; line <= 10; ++line) {
+  for (int line = 2; line <= 11; ++line) {
     ASSERT_TRUE(r.next());
-    if (line == 10) break;  // " 1.5 ": handled below
+    if (line == 11) break;  // " 1.5 ": handled below
     std::string msg = data_error([&] { r.real(d); });
     EXPECT_TRUE(contains(msg, fmt::format("{}:{}", path, line))) << msg;
     EXPECT_TRUE(contains(msg, "column 'depth_m'")) << msg;
