@@ -258,7 +258,7 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
   Counters c;
   auto t0 = std::chrono::steady_clock::now();
   // As in the graph: the tally sees what the per-stream part delivers to the shared part.
-  SequentialPipeline tail(std::move(shared), [](const Envelope&) {});
+  SequentialPipeline tail(std::move(shared), [&](const Envelope& e) { tally(c, e); });
   SequentialPipeline pipe(std::move(per_stream), [&](const Envelope& e) {
     tally(c, e);
     tail.push(e);
@@ -340,7 +340,9 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     tally(*counters, e);
   });
   for (std::size_t i = 0; i + 1 < b->shared_nodes.size(); ++i) flow::make_edge(*b->shared_nodes[i], *b->shared_nodes[i + 1]);
-  // The tally counts what the per-stream part delivers (what the shared writers receive).
+  // The tally counts what the per-stream part delivers (what the shared writers receive), and
+  // whatever the shared nodes emit themselves (their errors).
+  if (!b->shared_nodes.empty()) flow::make_edge(*b->shared_nodes.back(), *b->sink);
   auto connect_tail = [&](flow::sender<Envelope>& from) {
     flow::make_edge(from, *b->sink);
     if (!b->shared_nodes.empty()) flow::make_edge(from, *b->shared_nodes.front());

@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cctype>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -103,6 +104,12 @@ GazeSample make_gaze(const bvh::Frame& f) {
   return {f.t, Vec3::UnitZ(), std::numeric_limits<double>::quiet_NaN()};
 }
 
+bool is_bvh(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".bvh";
+}
+
 std::vector<std::string> expand_paths(const std::vector<std::string>& items) {
   std::vector<std::string> out;
   for (const auto& item : items) {
@@ -110,7 +117,7 @@ std::vector<std::string> expand_paths(const std::vector<std::string>& items) {
     if (fs::is_directory(item, ec)) {
       std::vector<std::string> found;
       for (const auto& e : fs::directory_iterator(item, ec))
-        if (e.is_regular_file() && e.path().extension() == ".bvh") found.push_back(e.path().string());
+        if (e.is_regular_file() && is_bvh(e.path())) found.push_back(e.path().string());
       if (ec)
         throw ConfigError(fmt::format("{}: path={}: cannot list folder: {}", kNode, item, ec.message()));
       if (found.empty()) throw ConfigError(fmt::format("{}: path={}: no .bvh files in folder", kNode, item));

@@ -169,8 +169,9 @@ class Scene {
   Pose cpf(double t) const;
   // Object pose at time t; `moving` is set when the object is not at rest.
   Pose object_pose(int k, double t, bool* moving = nullptr) const;
-  // The active fixation at time t.
+  // The active fixation at time t, and the one before it.
   const Fixation& fixation(double t) const;
+  const Fixation& previous_fixation(double t) const;
 
  private:
   double uniform(double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng_); }
@@ -601,6 +602,11 @@ const Fixation& Scene::fixation(double t) const {
   return it == fix_.begin() ? fix_.front() : *(it - 1);
 }
 
+const Fixation& Scene::previous_fixation(double t) const {
+  auto it = std::upper_bound(fix_.begin(), fix_.end(), t, [](double v, const Fixation& f) { return v < f.t0; });
+  return it - fix_.begin() >= 2 ? *(it - 2) : fix_.front();
+}
+
 Vec3 Scene::look_point_nominal(const Fixation& f) const { return f.point; }
 
 Pose Scene::cpf(double t) const {
@@ -781,11 +787,10 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     }
     const Pose world_T_cpf = world_T_device * device_T_cpf;
     const double t = (tg - kBase) * 1e-9;
-    const Fixation& f = scene.fixation(t);
     const Vec3 o = world_T_cpf.t;
-    Vec3 look = f.point;
-    if (f.kind == Fixation::kNearMiss) {
-      // Aim beside the box so that the gap to its surface is exactly the planned one.
+    // Where the eyes aim for a fixation (near misses: beside the box at exactly the planned gap).
+    auto aim = [&](const Fixation& f) -> Vec3 {
+      if (f.kind != Fixation::kNearMiss) return f.point;
       const Target& box = events[f.event].target;
       const Vec3 v = box.center - o;
       Vec3 side = Vec3::UnitY().cross(v);
@@ -796,9 +801,20 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
         const Vec3 d = (std::cos(b) * v.normalized() + std::sin(b) * side).normalized();
         (gt_hit(o, d, box.min, box.max) || gt_gap(o, d, box.min, box.max, nullptr) < f.gap ? lo : hi) = b;
       }
-      look = o + (std::cos(hi) * v.normalized() + std::sin(hi) * side).normalized() * v.norm();
-    }
+      return o + (std::cos(hi) * v.normalized() + std::sin(hi) * side).normalized() * v.norm();
+    };
+    // A gaze shift waits until the head brings the new target within the eyes' range (~70°),
+    // so the gaze never sweeps across objects on the way.
+    Vec3 look = aim(scene.fixation(t));
     Vec3 dir_cpf = world_T_cpf.q.conjugate() * (look - o).normalized();
+    if (dir_cpf.z() < 0.35) {
+      const Vec3 before = aim(scene.previous_fixation(t));
+      const Vec3 d_before = world_T_cpf.q.conjugate() * (before - o).normalized();
+      if (d_before.z() > dir_cpf.z()) {
+        look = before;
+        dir_cpf = d_before;
+      }
+    }
     if (dir_cpf.z() < 0.1) dir_cpf.z() = 0.1;  // eyes cannot look behind; the truth uses what is written
     const double yaw = std::atan(dir_cpf.x() / dir_cpf.z()), pitch = std::atan(dir_cpf.y() / dir_cpf.z());
     const std::string ys = fmt::format("{:.12f}", yaw), ps = fmt::format("{:.12f}", pitch);

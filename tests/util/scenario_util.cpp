@@ -1,0 +1,38 @@
+#include "util/scenario_util.hpp"
+
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <sys/wait.h>
+
+#include "util/test_util.hpp"
+
+namespace fs = std::filesystem;
+
+namespace pr::test {
+
+std::string scenario(const std::string& name, double seconds, int objects, std::uint64_t seed) {
+  const std::string dir = fs::path(temp_dir("scenarios-" + name)) / name;
+  sim::ScenarioOptions o;
+  o.out_dir = dir;
+  o.duration_s = seconds;
+  o.objects = objects;
+  o.seed = seed;
+  sim::write_scenario(o);
+  return dir;
+}
+
+std::map<std::string, std::string> folder_contents(const std::string& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_text(e.path().string());
+  return out;
+}
+
+int run_binary(const std::string& args, const std::string& log) {
+  const std::string cmd = std::string(PR_BINARY) + " " + args + " >" + log + " 2>&1";
+  int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+}  // namespace pr::test

@@ -1,0 +1,18 @@
+#pragma once
+// Generated recordings for graph tests, made once per test binary and shared.
+#include <string>
+
+#include "nodes/sim/scenario.hpp"
+
+namespace pr::test {
+
+/// A generated recording at temp/<name> (made on first use).
+std::string scenario(const std::string& name, double seconds, int objects, std::uint64_t seed);
+
+/// Every file under `dir`, relative path → bytes.
+std::map<std::string, std::string> folder_contents(const std::string& dir);
+
+/// Runs the primereach binary with `args`; returns its exit code. Output goes to `log`.
+int run_binary(const std::string& args, const std::string& log);
+
+}  // namespace pr::test
