@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "nodes/adt_reader.hpp"
+#include "nodes/bvh_reader.hpp"
 #include "nodes/dataset_writer.hpp"
 #include "nodes/event_log.hpp"
 #include "nodes/gaze_csv_writer.hpp"
@@ -12,6 +13,7 @@
 #include "nodes/in_hand_detector.hpp"
 #include "nodes/mps_reader.hpp"
 #include "nodes/prime_detector.hpp"
+#include "nodes/reach_detector.hpp"
 #include "nodes/sequence_cutter.hpp"
 #include "nodes/zmq_sink.hpp"
 #include "nodes/zmq_source.hpp"
@@ -72,6 +74,11 @@ Registry::Registry() {
                {"window_s", "10 — put window rule"},
                {"use_priming_info", "true"}}},
              open_hdepic);
+  add_reader({"bvh_reader", "", "BVH motion capture (Bandai-Namco, CMU): head pose as camera, head forward as gaze",
+              "files", "StreamInfo, PoseBatch, GazeSampleBatch, BodyBatch, ErrorReport, EndOfStream",
+              {{"path", "required — comma list of .bvh files or folders"},
+               {"scale", "detected — metres per BVH unit (Bandai 0.01, CMU 0.056444)"}}},
+             open_bvh);
   add_link({"zmq_source", "", "receives a graph edge from another process (PULL)", "network",
             "any (the sending graph's messages)",
             {{"endpoint", "required — e.g. tcp://127.0.0.1:5555"},
@@ -90,6 +97,12 @@ Registry::Registry() {
             {{"hand_threshold_m", "0.15"}, {"distance", "center"}, {"speed_threshold", "0.05"},
              {"angular_threshold", "0.3"}, {"search_s", "1"}, {"hands", "auto"}}},
            factory<InHandDetector>());
+  add_node({"reach_detector", "", "pick events where a wrist comes to rest after a reach (mocap without objects)",
+            "BodyBatch", "EventBatch, the rest",
+            {{"reach_speed", "0.4"}, {"rest_speed", "0.1"}, {"rest_hold_s", "0.2"}, {"min_reach_m", "0.2"},
+             {"min_body_dist_m", "0.3"}, {"above_pelvis_m", "0.25"}, {"debounce_s", "1"}, {"smooth_frames", "5"},
+             {"max_gap_s", "0.5"}}},
+           factory<ReachDetector>());
   add_node({"prime_detector", "", "prime time t_p: slab test + 5 cm near miss in [t_e - w, t_e]",
             "GazeRayBatch, EventBatch", "Prime or Discard per event, the rest",
             {{"window_s", "10"}, {"near_miss_m", "0.05"}, {"margin_s", "5"}, {"use_annotated", "true"}}},

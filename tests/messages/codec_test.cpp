@@ -385,12 +385,18 @@ TEST(CodecRoundTrip, SpecialDoubles) {
   EXPECT_EQ(r.dir.x(), denorm);
   EXPECT_TRUE(std::signbit(r.depth_m));
 
+  // Scalar doubles (map fields, Vec3/Pose arrays) go through msgpack's pack_double, which writes
+  // integral values as msgpack integers: the decoder must accept those as numbers. (-0.0 therefore
+  // comes back as +0.0 in these fields; it compares equal, so == round trips still hold.)
   Prime p = prime();
-  p.delta_m = -0.0;
-  p.event.target = Target::box(Vec3(-inf, 0, 0), Vec3(inf, 1, 1));
+  p.delta_m = 3.0;
+  p.event.target = Target::box(Vec3(-inf, -2.0, 1e18), Vec3(inf, 1, 4.5));
   Envelope po = decode(encode_header(canonical_header(p)), encode_payload(p));
-  EXPECT_TRUE(std::signbit(po.get<Prime>()->delta_m));
-  EXPECT_EQ(po.get<Prime>()->event.target.min.x(), -inf);
+  EXPECT_EQ(po.get<Prime>()->delta_m, 3.0);
+  EXPECT_EQ(po.get<Prime>()->event.target.min, Vec3(-inf, -2.0, 1e18));
+  EXPECT_EQ(po.get<Prime>()->event.target.max, Vec3(inf, 1, 4.5));
+  p.delta_m = -0.0;
+  EXPECT_EQ(decode(encode_header(canonical_header(p)), encode_payload(p)).get<Prime>()->delta_m, 0.0);
 }
 
 // BUG: decode_body(kEndOfStream) looks each counter up again by k.c_str(), so a counter name with an
@@ -724,7 +730,7 @@ TEST(CodecHostile, WrongFieldTypes) {
       {MsgType::kStreamInfo,
        [](Mp& m) { m.pk.pack_map(1); m.key("device_T_gaze").pk.pack(std::vector<std::string>(7, "a")); }, "device_T_gaze"},
       {MsgType::kPose, [](Mp& m) { m.pk.pack_map(1); m.key("n").pk.pack_int64(-1); }, "expected unsigned integer"},
-      {MsgType::kPose, [](Mp& m) { m.pk.pack_map(1); m.key("n").pk.pack_double(2.0); }, "pose.n"},
+      {MsgType::kPose, [](Mp& m) { m.pk.pack_map(1); m.key("n").pk.pack_double(2.5); }, "pose.n"},
       {MsgType::kObjectInfo, [](Mp& m) { m.pk.pack_map(1); m.key("objects").pk.pack_map(0); }, "objects"},
       {MsgType::kObjectInfo, [](Mp& m) { m.pk.pack_map(0); }, "missing field 'objects'"},
       {MsgType::kObjectInfo,
@@ -778,7 +784,7 @@ TEST(CodecHostile, BadHeaders) {
       hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_uint32(70000); for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1); }),
       hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_int8(-1); for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1); }),
       hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_uint8(1); m.pk.pack_uint8(1); m.pk.pack("s"); m.pk.pack_uint8(1); }),
-      hdr([](Mp& m) { m.pk.pack_array(5); for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1); m.pk.pack_double(1.0); }),
+      hdr([](Mp& m) { m.pk.pack_array(5); for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1); m.pk.pack_double(1.5); }),
       hdr([](Mp& m) {
         m.pk.pack_array(5); for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1);
         m.pk.pack_uint64(std::uint64_t{1} << 63);  // t_capture beyond int64

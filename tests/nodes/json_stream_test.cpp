@@ -236,14 +236,23 @@ TEST(JsonCursor, ObjectsArraysAndValues) {
   std::vector<double> b;
   c.object([&](std::string_view k) {
     seen[std::string(k)] = "";
-    if (k == "a") EXPECT_EQ(c.integer(), 1);
-    else if (k == "b") c.array([&](std::size_t i) { EXPECT_EQ(i, b.size()); b.push_back(c.number()); });
-    else if (k == "c") c.object([&](std::string_view k2) {
-      if (k2 == "d") EXPECT_EQ(c.string_value(), "x");
-      else c.array([&](std::size_t) { ADD_FAILURE() << "empty array has elements"; });
-    });
-    else if (k == "f") c.object([&](std::string_view) { ADD_FAILURE() << "empty object has members"; });
-    else if (k == "g") EXPECT_TRUE(c.is_null());
+    if (k == "a") {
+      EXPECT_EQ(c.integer(), 1);
+    } else if (k == "b") {
+      c.array([&](std::size_t i) { EXPECT_EQ(i, b.size()); b.push_back(c.number()); });
+    } else if (k == "c") {
+      c.object([&](std::string_view k2) {
+        if (k2 == "d") {
+          EXPECT_EQ(c.string_value(), "x");
+        } else {
+          c.array([&](std::size_t) { ADD_FAILURE() << "empty array has elements"; });
+        }
+      });
+    } else if (k == "f") {
+      c.object([&](std::string_view) { ADD_FAILURE() << "empty object has members"; });
+    } else if (k == "g") {
+      EXPECT_TRUE(c.is_null());
+    }
   });
   EXPECT_EQ(seen.size(), 5u);
   EXPECT_EQ(b, (std::vector<double>{1, 2.5, -3}));
@@ -268,7 +277,8 @@ TEST(JsonCursor, Numbers) {
                                          {"1.7976931348623157e308", 1.7976931348623157e308},
                                          {"12345678901234567890", 12345678901234567890.0}}) {
     SCOPED_TRACE(k.text);
-    JsonCursor c(std::string(" ") + k.text + " ", "num");
+    const std::string text = std::string(" ") + k.text + " ";  // JsonCursor keeps a view: keep the text alive
+    JsonCursor c(text, "num");
     EXPECT_EQ(c.number(), k.want);
     EXPECT_TRUE(c.at_end());
   }
