@@ -32,10 +32,13 @@ add_library(pr_messages STATIC ${PR_MESSAGES_SRC})
 target_include_directories(pr_messages PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdlog fmt::fmt)
 
-# model/: libtorch code. Kept in few translation units (each costs ~30 s to compile).
+# model/: libtorch code. Kept in few translation units (each costs ~30 s to compile), and out of
+# the curation path: the tool starts in milliseconds without it.
 file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
-add_library(pr_model STATIC ${PR_MODEL_SRC})
-target_link_libraries(pr_model PUBLIC pr_messages ${TORCH_LIBRARIES})
+if(PR_MODEL_SRC)
+  add_library(pr_model STATIC ${PR_MODEL_SRC})
+  target_link_libraries(pr_model PUBLIC pr_messages ${TORCH_LIBRARIES})
+endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
 file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp)
@@ -50,7 +53,7 @@ target_link_libraries(pr_graphs PUBLIC pr_nodes TBB::tbb)
 # The command-line tool.
 file(GLOB PR_APP_SRC CONFIGURE_DEPENDS app/*.cpp)
 add_executable(primereach ${PR_APP_SRC})
-target_link_libraries(primereach PRIVATE pr_graphs pr_model CLI11::CLI11)
+target_link_libraries(primereach PRIVATE pr_graphs CLI11::CLI11 ${CMAKE_DL_LIBS})
 
 if(PR_BUILD_EXAMPLES)
   file(GLOB PR_EXAMPLES CONFIGURE_DEPENDS examples/*.cpp)

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   pr::cli::add_scenario(app, rc);
   pr::cli::add_demo(app, rc);
   pr::cli::add_bench(app, rc);
+  pr::cli::add_doctor(app, rc);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
