@@ -42,7 +42,5 @@ void add_scenario(CLI::App& app, int& rc) {
   });
 }
 
-void add_demo(CLI::App&, int&) {}
-void add_bench(CLI::App&, int&) {}
 
 }  // namespace pr::cli

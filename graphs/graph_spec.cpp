@@ -39,7 +39,7 @@ std::vector<std::string> tokenize(const std::string& line) {
 }
 
 bool needs_quotes(const std::string& v) {
-  return v.empty() || v.find_first_of(" \t\"!") != std::string::npos;
+  return v.empty() || v.find_first_of(" \t\r\n\"!") != std::string::npos;
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 
 #include "graphs/registry.hpp"
 #include "nodes/pipeline.hpp"
+#include "nodes/readers/batch_source.hpp"
 #include "nodes/readers/stream_merger.hpp"
 
 namespace flow = tbb::flow;
@@ -195,8 +196,46 @@ struct SourceRunner {
 };
 
 
+/// A file whose records are parsed on any thread: chunk reader → parse (unlimited) → sequencer →
+/// order (serial). Bounded by a limiter on chunks, released when a chunk's envelopes are consumed.
+struct ChunkItem {
+  std::size_t index = 0;
+  bool last = false;
+  std::shared_ptr<RawChunk> raw;
+  std::shared_ptr<ParsedChunk> parsed;
+  std::shared_ptr<FlowToken> token;
+};
+using ChunkLimiter = flow::limiter_node<ChunkItem>;
+struct ChunkThrottle {
+  ChunkLimiter* limiter = nullptr;
+  std::atomic<bool> alive{true};
+};
+struct ChunkToken : FlowToken {
+  explicit ChunkToken(std::shared_ptr<ChunkThrottle> t) : throttle(std::move(t)) {}
+  ~ChunkToken() override {
+    if (throttle->alive) throttle->limiter->decrementer().try_put(flow::continue_msg());
+  }
+  std::shared_ptr<ChunkThrottle> throttle;
+};
+
+struct ParallelRunner {
+  ParallelSource* source = nullptr;
+  std::unique_ptr<Source> owner;
+  std::size_t merge_index = 0;
+  std::size_t next_index = 0;
+  bool ended = false;
+  std::shared_ptr<ChunkThrottle> throttle;
+  Counters* counters = nullptr;
+  std::unique_ptr<flow::input_node<ChunkItem>> input;
+  std::unique_ptr<ChunkLimiter> limiter;
+  std::unique_ptr<flow::function_node<ChunkItem, ChunkItem>> parse;
+  std::unique_ptr<flow::sequencer_node<ChunkItem>> sequencer;
+  std::unique_ptr<flow::multifunction_node<ChunkItem, std::tuple<SourceItem>>> order;
+};
+
 struct Built {
   flow::graph g;
+  std::vector<std::unique_ptr<ParallelRunner>> parallel;
   std::vector<std::unique_ptr<flow::input_node<SourceItem>>> inputs;
   std::vector<std::unique_ptr<Limiter>> limiters;
   std::vector<std::shared_ptr<Throttle>> throttles;
@@ -214,6 +253,7 @@ struct Built {
   ~Built() {
     // Tokens must not touch limiters once the graph is gone.
     for (auto& t : throttles) t->alive = false;
+    for (auto& p : parallel) p->throttle->alive = false;
   }
 };
 
@@ -238,6 +278,73 @@ SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   flow::make_edge(*b.inputs.back(), *b.limiters.back());
   b.source_runners.push_back(std::move(runner));
   return raw;
+}
+
+/// Wires a ParallelSource; its ordered envelopes reach `merge` as source `index`.
+void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t index, std::size_t in_flight,
+                         flow::receiver<SourceItem>& merge) {
+  auto r = std::make_unique<ParallelRunner>();
+  r->source = static_cast<ParallelSource*>(src.get());
+  r->owner = std::move(src);
+  r->merge_index = index;
+  r->counters = &b.counters;
+  r->throttle = std::make_shared<ChunkThrottle>();
+  ParallelRunner* p = r.get();
+  r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p](tbb::flow_control& fc) {
+    ChunkItem item;
+    if (p->ended) {
+      fc.stop();
+      return item;
+    }
+    item.index = p->next_index++;
+    item.raw = std::make_shared<RawChunk>();
+    item.raw->index = item.index;
+    bool more = false;
+    try {
+      more = p->source->read_chunk(*item.raw);
+    } catch (const std::exception& ex) {
+      spdlog::error("{}: {}", p->source->name(), ex.what());
+      item.raw->read_error = ex.what();
+      item.raw->read_error_where = p->source->name();
+    }
+    item.last = !more || item.raw->last || !item.raw->read_error.empty();
+    if (!more && item.raw->read_error.empty()) item.raw.reset();  // an empty end marker
+    p->ended = item.last;
+    item.token = std::make_shared<ChunkToken>(p->throttle);
+    return item;
+  });
+  r->limiter = std::make_unique<ChunkLimiter>(b.g, in_flight);
+  r->throttle->limiter = r->limiter.get();
+  r->parse = std::make_unique<flow::function_node<ChunkItem, ChunkItem>>(b.g, flow::unlimited, [p](ChunkItem item) {
+    if (item.raw) {
+      try {
+        item.parsed = p->source->parse_chunk(*item.raw);
+      } catch (const std::exception& ex) {
+        spdlog::error("{}: {}", p->source->name(), ex.what());
+      }
+      item.raw.reset();
+    }
+    return item;
+  });
+  r->sequencer = std::make_unique<flow::sequencer_node<ChunkItem>>(b.g, [](const ChunkItem& c) { return c.index; });
+  r->order = std::make_unique<flow::multifunction_node<ChunkItem, std::tuple<SourceItem>>>(
+      b.g, flow::serial, [p](const ChunkItem& item, auto& ports) {
+        std::vector<Envelope> out;
+        p->source->order_chunk(item.parsed.get(), item.last, out);
+        for (auto& e : out) {
+          ++p->counters->envelopes;
+          p->counters->read_by_type[Counters::slot(e.type())] += sample_count(e);
+          e.token = item.token;
+          std::get<0>(ports).try_put(SourceItem{p->merge_index, false, std::move(e)});
+        }
+        if (item.last) std::get<0>(ports).try_put(SourceItem{p->merge_index, true, Envelope{}});
+      });
+  flow::make_edge(*r->input, *r->limiter);
+  flow::make_edge(*r->limiter, *r->parse);
+  flow::make_edge(*r->parse, *r->sequencer);
+  flow::make_edge(*r->sequencer, *r->order);
+  flow::make_edge(std::get<0>(r->order->output_ports()), merge);
+  b.parallel.push_back(std::move(r));
 }
 
 /// Splits the node list at the first shared node: [0, split) per stream, [split, n) shared.
@@ -393,8 +500,12 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
         while (merger->pop(e)) std::get<0>(p).try_put(std::move(e));
       });
       for (std::size_t i = 0; i < n_src; ++i) {
-        add_source(*b, std::move(recs[r].sources[i]), i, opt.in_flight_per_file);
-        flow::make_edge(*b->limiters.back(), *merge);
+        if (dynamic_cast<ParallelSource*>(recs[r].sources[i].get())) {
+          add_parallel_source(*b, std::move(recs[r].sources[i]), i, opt.in_flight_per_file, *merge);
+        } else {
+          add_source(*b, std::move(recs[r].sources[i]), i, opt.in_flight_per_file);
+          flow::make_edge(*b->limiters.back(), *merge);
+        }
       }
       if (chain) flow::make_edge(std::get<0>(merge->output_ports()), *chain);
       else connect_tail(std::get<0>(merge->output_ports()));
@@ -409,6 +520,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   {
     Progress progress(b->counters, b->streams, opt.progress_interval_s);
     for (auto& in : b->inputs) in->activate();
+    for (auto& p : b->parallel) p->input->activate();
     b->g.wait_for_all();
     // End of the run: finish nodes upstream first, letting each one's output drain.
     for (std::size_t c = 0; c < b->chains.size(); ++c)

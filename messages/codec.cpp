@@ -272,18 +272,23 @@ class MapView {
   /// A binary column of exactly `count` elements of T.
   template <class T>
   std::vector<T> column(const char* k, std::size_t count) const {
-    std::vector<T> out(count);
+    // Sizes are checked against the bytes present before anything is allocated.
     const auto* o = find(k);
     if (!o) {
-      if (count == 0) return out;
+      if (count == 0) return {};
       fail(where(k) + ": missing column");
     }
     if (o->type != msgpack::type::BIN) fail(fmt::format("{}: expected binary column, got {}", where(k), kind_name(o->type)));
-    if (o->via.bin.size != count * sizeof(T))
-      fail(fmt::format("{}: column has {} bytes, expected {} ({} x {})", where(k), o->via.bin.size,
-                       count * sizeof(T), count, sizeof(T)));
+    if (count > o->via.bin.size / sizeof(T) || o->via.bin.size != count * sizeof(T))
+      fail(fmt::format("{}: column has {} bytes, expected {} x {}", where(k), o->via.bin.size, count, sizeof(T)));
+    std::vector<T> out(count);
     if (count) std::memcpy(out.data(), o->via.bin.ptr, count * sizeof(T));
     return out;
+  }
+  std::int32_t i32(const char* k) const {
+    const std::int64_t v = i64(k);
+    if (v < INT32_MIN || v > INT32_MAX) fail(where(k) + ": value out of range");
+    return static_cast<std::int32_t>(v);
   }
   const std::string& ctx() const { return ctx_; }
 
@@ -513,8 +518,8 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       s.t_prime = m.i64("t_prime");
       s.prime_kind = m.str("prime_kind");
       s.first_frame = m.i64("first_frame");
-      s.prime_frame = static_cast<std::int32_t>(m.i64("prime_frame"));
-      s.n_frames = static_cast<std::int32_t>(m.i64("n_frames"));
+      s.prime_frame = m.i32("prime_frame");
+      s.n_frames = m.i32("n_frames");
       std::uint64_t frames = m.u64("n_joint_frames");
       if (frames > bytes / (kBodyJoints * 3 * 8) + 1) fail(ctx + ": joint frame count exceeds the payload size");
       auto joints = m.column<double>("joints", frames * kBodyJoints * 3);
@@ -528,13 +533,17 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       MapView m(o, ctx);
       EndOfStream e{m.str("recording"), m.boolean("end_of_link"), {}};
       if (const auto* c = m.find("counters")) {
-        MapView cm(*c, m.where("counters"));
-        if (c->via.map.size > 0)
-          for (std::uint32_t i = 0; i < c->via.map.size; ++i) {
-            const auto& kv = c->via.map.ptr[i];
-            std::string k(kv.key.via.str.ptr, kv.key.via.str.size);
-            e.counters[k] = cm.i64(k.c_str());
-          }
+        MapView cm(*c, m.where("counters"));  // checks: a map with string keys
+        for (std::uint32_t i = 0; i < c->via.map.size; ++i) {
+          const auto& kv = c->via.map.ptr[i];
+          std::string k(kv.key.via.str.ptr, kv.key.via.str.size);
+          if (kv.val.type == msgpack::type::POSITIVE_INTEGER && kv.val.via.u64 <= static_cast<std::uint64_t>(INT64_MAX))
+            e.counters[k] = static_cast<std::int64_t>(kv.val.via.u64);
+          else if (kv.val.type == msgpack::type::NEGATIVE_INTEGER)
+            e.counters[k] = kv.val.via.i64;
+          else
+            fail(fmt::format("{}.{}: expected integer, got {}", m.where("counters"), k, kind_name(kv.val.type)));
+        }
       }
       return e;
     }

@@ -58,76 +58,82 @@ json read_json(const std::string& path) {
   }
 }
 
-/// Body frames of an ADT Skeleton_*.json, streamed one frame at a time.
-class SkeletonSource : public Source {
+/// Body frames of an ADT Skeleton_*.json, streamed: the array is cut into runs of frames
+/// (serial), each run parsed on any thread, then ordered.
+class SkeletonSource : public ParallelSource {
  public:
-  explicit SkeletonSource(const std::string& path) : stream_(path, "frames"), queue_(BatchLimits{}) {}
+  explicit SkeletonSource(const std::string& path)
+      : stream_(path, "frames"), batcher_("skeleton", path, true, nullptr, BatchLimits{}) {}
   std::string name() const override { return "skeleton"; }
 
-  bool next(Envelope& out) override {
-    while (!queue_.pop(out)) {
-      if (done_) return false;
-      read_some();
-    }
-    return true;
-  }
-
- private:
-  void read_some() {
+  bool read_chunk(RawChunk& c) override {
+    if (done_) return false;
     std::string text;
     std::size_t line = 0;
-    for (int n = 0; n < 64 && !queue_.has_ready(); ++n) {
-      try {
-        if (!stream_.next(text, line)) {
-          done_ = true;
-          queue_.flush();
-          return;
-        }
-      } catch (const DataError& e) {  // truncated file: report, keep what was read
-        queue_.push(error_envelope(name(), e.where(), e.what(), last_ == kNoTime ? 0 : last_));
-        done_ = true;
-        queue_.flush();
-        return;
+    try {
+      while (c.items.size() < 64 && stream_.next(text, line)) {
+        c.items.push_back(std::move(text));
+        c.item_lines.push_back(line);
       }
-      const std::string where = fmt::format("{}:{}", stream_.path(), line);
+      if (c.items.size() < 64) done_ = true;
+    } catch (const DataError& e) {  // truncated file: keep what was read, report, stop
+      c.read_error = e.what();
+      c.read_error_where = e.where();
+      done_ = true;
+    }
+    c.last = done_;
+    return !c.items.empty() || !c.read_error.empty();
+  }
+
+  std::unique_ptr<ParsedChunk> parse_chunk(const RawChunk& c) const override {
+    auto out = std::make_unique<ParsedSamples<BodySample>>();
+    out->read_error = c.read_error;
+    out->read_error_where = c.read_error_where;
+    std::vector<Vec3> joints;
+    for (std::size_t i = 0; i < c.items.size(); ++i) {
+      const std::string where = fmt::format("{}:{}", stream_.path(), c.item_lines[i]);
       try {
         BodySample s;
-        std::vector<Vec3> joints;
+        joints.clear();
         bool have_t = false;
-        JsonCursor c(text, where);
-        c.object([&](std::string_view k) {
+        JsonCursor cur(c.items[i], where);
+        cur.object([&](std::string_view k) {
           if (k == "joints") {
-            c.array([&](std::size_t) {
+            cur.array([&](std::size_t) {
               Vec3 v;
-              c.array([&](std::size_t i) {
-                if (i > 2) c.fail("a joint has more than 3 coordinates");
-                v[static_cast<int>(i)] = c.number();
+              cur.array([&](std::size_t j) {
+                if (j > 2) cur.fail("a joint has more than 3 coordinates");
+                v[static_cast<int>(j)] = cur.number();
               });
               joints.push_back(v);
             });
           } else if (k == "timestamp_ns") {
-            s.t = c.integer();
+            s.t = cur.integer();
             have_t = true;
           } else {
-            c.skip();
+            cur.skip();
           }
         });
         if (!have_t) throw DataError(where, "frame has no timestamp_ns");
         if (joints.size() != 51) throw DataError(where, fmt::format("frame has {} joints, expected 51", joints.size()));
-        if (last_ != kNoTime && s.t <= last_)
-          throw DataError(where, s.t == last_ ? "duplicate timestamp, frame skipped" : "timestamp goes backwards, frame skipped");
         s.joints = adt_joints_to_smpl(joints);
-        last_ = s.t;
-        queue_.add(std::move(s));
+        out->samples.push_back(s);
+        out->lines.push_back(c.item_lines[i]);
       } catch (const DataError& e) {
-        queue_.push(error_envelope(name(), e.where(), e.what(), last_ == kNoTime ? 0 : last_));
+        out->errors.push_back({out->samples.size(), error_envelope(name(), e.where(), e.what())});
       }
     }
+    return out;
   }
 
+  void order_chunk(ParsedChunk* in, bool last, std::vector<Envelope>& out) override {
+    ParsedSamples<BodySample> empty;
+    batcher_.order(in ? static_cast<ParsedSamples<BodySample>&>(*in) : empty, last, out);
+  }
+
+ private:
   JsonArrayStream stream_;
-  BatchQueue<BodyBatch> queue_;
-  TimeNs last_ = kNoTime;
+  OrderedBatcher<BodyBatch> batcher_;
   bool done_ = false;
 };
 
@@ -152,7 +158,7 @@ void read_objects(const fs::path& dir, Recording& rec) {
   }
   const std::string box_path = (dir / "3d_bounding_box.csv").string();
   if (fs::exists(box_path)) {
-    CsvReader csv(box_path);
+    CsvReader csv(box_path);  // small: read row by row
     int uid = csv.require("object_uid");
     int c[6] = {csv.require("p_local_obj_xmin[m]"), csv.require("p_local_obj_xmax[m]"), csv.require("p_local_obj_ymin[m]"),
                 csv.require("p_local_obj_ymax[m]"), csv.require("p_local_obj_zmin[m]"), csv.require("p_local_obj_zmax[m]")};

@@ -29,7 +29,7 @@ TimeNs estimate_timecode_offset(const std::string& headset_csv, const std::strin
   TimeNs t_first = kNoTime;
   Pose first;
   for (int rows = 0; rows < 100000 && hs.next(); ++rows) {
-    Pose cur{Vec3(hs.real(tx), hs.real(ty), hs.real(tz)), read_quat(hs, qw, qx, qy, qz)};
+    Pose cur{Vec3(hs.real(tx), hs.real(ty), hs.real(tz)), read_quat(hs.row(), qw, qx, qy, qz)};
     TimeNs t = hs.integer(ts);
     if (t_first == kNoTime) { t_first = t; first = cur; }
     if (have_prev && ((cur.t - prev.t).norm() > 1e-6 || cur.q.angularDistance(prev.q) > 1e-6)) {
@@ -56,7 +56,7 @@ TimeNs estimate_timecode_offset(const std::string& headset_csv, const std::strin
       Vec3 p(cl.real(cx), cl.real(cy), cl.real(cz));
       double d = (p - ref.t).norm();
       if (d > best + 0.01) continue;
-      Quat q = read_quat(cl, cqw, cqx, cqy, cqz);
+      Quat q = read_quat(cl.row(), cqw, cqx, cqy, cqz);
       d += 0.1 * q.angularDistance(ref.q);  // 0.1 m per radian
       if (d < best) {
         best = d;

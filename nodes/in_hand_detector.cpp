@@ -49,11 +49,10 @@ int InHandDetector::near_at(const State& s, const Track& tr, const Frame& f) con
     if (dt <= best_dt) { best = &*c; best_dt = dt; }
   }
   if (!best) return 0;
-  const Target box = target_of(tr, f.pose);
+  const bool use_box = box_distance_ && tr.info.has_box;
+  const Target box = use_box ? target_of(tr, f.pose) : Target{};
   for (const Vec3& p : best->points) {
-    double d;
-    if (box_distance_ && box.has_box) d = (p - p.cwiseMax(box.min).cwiseMin(box.max)).norm();
-    else d = (p - f.pose.t).norm();
+    const double d = use_box ? (p - p.cwiseMax(box.min).cwiseMin(box.max)).norm() : (p - f.pose.t).norm();
     if (d < hand_threshold_) return 1;
   }
   return 0;

@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <algorithm>
 #include <cstring>
 #include <fmt/format.h>
 
@@ -11,7 +12,10 @@ namespace pr {
 bool parse_double(std::string_view s, double& out) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
   while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  if (!s.empty() && s.front() == '+') {
+    s.remove_prefix(1);
+    if (!s.empty() && s.front() == '-') return false;  // "+-1"
+  }
   if (s.empty()) return false;
   auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), out);
   return ec == std::errc() && p == s.data() + s.size() && std::isfinite(out);
@@ -33,32 +37,140 @@ bool parse_uint64(std::string_view s, std::uint64_t& out) {
   return ec == std::errc() && p == s.data() + s.size();
 }
 
-CsvReader::CsvReader(std::string path) : path_(std::move(path)), buf_(1 << 20) {
+int column_of(const std::vector<std::string>& header, std::string_view name) {
+  for (std::size_t i = 0; i < header.size(); ++i)
+    if (header[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+// ------------------------------------------------------------------------------------ CsvRow
+
+void CsvRow::set(std::string_view line, std::size_t line_no, bool at_end_of_file) {
+  line_ = line_no;
+  fields_.clear();
+  std::size_t start = 0;
+  for (;;) {
+    auto comma = line.find(',', start);
+    if (comma == std::string_view::npos) {
+      fields_.push_back(line.substr(start));
+      break;
+    }
+    fields_.push_back(line.substr(start, comma - start));
+    start = comma + 1;
+  }
+  if (fields_.size() != header_->size()) {
+    std::size_t got = fields_.size();
+    fields_.clear();
+    throw DataError(where(), fmt::format("expected {} fields, got {}{}", header_->size(), got,
+                                         at_end_of_file ? " (truncated file?)" : ""));
+  }
+}
+
+std::string CsvRow::where() const { return fmt::format("{}:{}", *path_, line_); }
+
+std::string_view CsvRow::field(int col) const {
+  if (col < 0 || static_cast<std::size_t>(col) >= fields_.size())
+    throw DataError(where(), fmt::format("no field {}", col));
+  return fields_[col];
+}
+
+void CsvRow::bad(int col, std::string_view what) const {
+  throw DataError(where(), fmt::format("column '{}': {} '{}'", header_->at(col), what, field(col)));
+}
+
+double CsvRow::real(int col) const {
+  double v;
+  if (!parse_double(field(col), v)) bad(col, "not a finite number");
+  return v;
+}
+
+double CsvRow::real_or(int col, double def) const {
+  if (col < 0 || field(col).empty()) return def;
+  return real(col);
+}
+
+std::int64_t CsvRow::integer(int col) const {
+  std::int64_t v;
+  if (!parse_int64(field(col), v)) bad(col, "not an integer");
+  return v;
+}
+
+std::uint64_t CsvRow::uinteger(int col) const {
+  std::uint64_t v;
+  if (!parse_uint64(field(col), v)) bad(col, "not an unsigned integer");
+  return v;
+}
+
+// ------------------------------------------------------------------------------------ header
+
+namespace {
+
+std::vector<std::string> split_header(std::string_view line) {
+  std::vector<std::string> header;
+  std::size_t start = 0;
+  for (;;) {
+    auto comma = line.find(',', start);
+    std::string name(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    if (header.empty() && name.rfind("\xEF\xBB\xBF", 0) == 0) name.erase(0, 3);  // UTF-8 byte-order mark
+    while (!name.empty() && (name.back() == ' ' || name.back() == '\r')) name.pop_back();
+    while (!name.empty() && name.front() == ' ') name.erase(0, 1);
+    header.push_back(std::move(name));
+    if (comma == std::string_view::npos) return header;
+    start = comma + 1;
+  }
+}
+
+}  // namespace
+
+std::vector<std::string> read_csv_header(std::FILE* f, const std::string& path, std::string& rest, std::size_t& line) {
+  // Read until the first non-empty line; whatever follows it is handed back in `rest`.
+  std::string buf;
+  char tmp[65536];
+  line = 0;
+  for (;;) {
+    auto nl = buf.find('\n');
+    while (nl != std::string::npos) {
+      ++line;
+      std::string_view l(buf.data(), nl);
+      if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
+      if (!l.empty()) {
+        auto header = split_header(l);
+        rest = buf.substr(nl + 1);
+        return header;
+      }
+      buf.erase(0, nl + 1);
+      nl = buf.find('\n');
+    }
+    std::size_t n = std::fread(tmp, 1, sizeof tmp, f);
+    if (n == 0) {
+      if (!buf.empty() && buf.find_first_not_of("\r") != std::string::npos) {
+        ++line;
+        rest.clear();
+        return split_header(buf);
+      }
+      throw DataError(path + ":1", "file is empty (no header line)");
+    }
+    buf.append(tmp, n);
+  }
+}
+
+// ------------------------------------------------------------------------------------ CsvReader
+
+CsvReader::CsvReader(std::string path) : path_(std::move(path)), buf_(1 << 20), row_(&path_, &header_) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
-  std::string_view line;
-  do {
-    if (!read_line(line)) throw DataError(path_ + ":1", "file is empty (no header line)");
-  } while (line.empty());
-  split(line);
-  for (auto f : fields_) {
-    std::string name(f);
-    // Tolerate a UTF-8 byte-order mark and surrounding spaces in header names.
-    if (header_.empty() && name.rfind("\xEF\xBB\xBF", 0) == 0) name.erase(0, 3);
-    while (!name.empty() && name.back() == ' ') name.pop_back();
-    while (!name.empty() && name.front() == ' ') name.erase(0, 1);
-    header_.push_back(std::move(name));
-  }
+  std::string rest;
+  header_ = read_csv_header(file_, path_, rest, line_);
+  carry_.clear();
+  // Put what was read past the header back in front of the buffer.
+  if (rest.size() > buf_.size()) buf_.resize(rest.size());
+  std::memcpy(buf_.data(), rest.data(), rest.size());
+  begin_ = 0;
+  end_ = rest.size();
 }
 
 CsvReader::~CsvReader() {
   if (file_) std::fclose(file_);
-}
-
-int CsvReader::column(std::string_view name) const {
-  for (std::size_t i = 0; i < header_.size(); ++i)
-    if (header_[i] == name) return static_cast<int>(i);
-  return -1;
 }
 
 int CsvReader::require(std::string_view name) const {
@@ -98,6 +210,7 @@ bool CsvReader::read_line(std::string_view& line) {
       if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
       return true;
     }
+    if (buf_.size() < (1u << 20)) buf_.resize(1 << 20);
     std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
     if (n == 0) {
       if (std::ferror(file_)) throw DataError(where(), fmt::format("read error ({})", std::strerror(errno)));
@@ -108,66 +221,73 @@ bool CsvReader::read_line(std::string_view& line) {
   }
 }
 
-void CsvReader::split(std::string_view line) {
-  fields_.clear();
-  std::size_t start = 0;
-  for (;;) {
-    auto comma = line.find(',', start);
-    if (comma == std::string_view::npos) {
-      fields_.push_back(line.substr(start));
-      return;
-    }
-    fields_.push_back(line.substr(start, comma - start));
-    start = comma + 1;
-  }
-}
-
 bool CsvReader::next() {
   std::string_view line;
   do {
     if (!read_line(line)) return false;
   } while (line.empty());
-  split(line);
-  if (fields_.size() != header_.size()) {
-    std::size_t got = fields_.size();
-    fields_.clear();
-    throw DataError(where(), fmt::format("expected {} fields, got {}{}", header_.size(), got,
-                                         eof_ && begin_ >= end_ ? " (truncated file?)" : ""));
-  }
+  row_.set(line, line_, eof_ && begin_ >= end_);
   return true;
 }
 
-std::string_view CsvReader::field(int col) const {
-  if (col < 0 || static_cast<std::size_t>(col) >= fields_.size())
-    throw DataError(where(), fmt::format("no field {}", col));
-  return fields_[col];
+// ------------------------------------------------------------------------------------ CsvChunker
+
+CsvChunker::CsvChunker(std::string path, std::size_t chunk_bytes) : path_(std::move(path)), chunk_bytes_(chunk_bytes) {
+  file_ = std::fopen(path_.c_str(), "rb");
+  if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
+  header_ = read_csv_header(file_, path_, carry_, line_);
 }
 
-void CsvReader::bad(int col, std::string_view what) const {
-  throw DataError(where(), fmt::format("column '{}': {} '{}'", header_.at(col), what, field(col)));
+CsvChunker::~CsvChunker() {
+  if (file_) std::fclose(file_);
 }
 
-double CsvReader::real(int col) const {
-  double v;
-  if (!parse_double(field(col), v)) bad(col, "not a finite number");
-  return v;
+int CsvChunker::require(std::string_view name) const {
+  int c = column(name);
+  if (c < 0) throw DataError(path_ + ":1", fmt::format("missing column '{}'", name));
+  return c;
 }
 
-double CsvReader::real_or(int col, double def) const {
-  if (col < 0 || field(col).empty()) return def;
-  return real(col);
-}
-
-std::int64_t CsvReader::integer(int col) const {
-  std::int64_t v;
-  if (!parse_int64(field(col), v)) bad(col, "not an integer");
-  return v;
-}
-
-std::uint64_t CsvReader::uinteger(int col) const {
-  std::uint64_t v;
-  if (!parse_uint64(field(col), v)) bad(col, "not an unsigned integer");
-  return v;
+bool CsvChunker::next(std::string& text, std::size_t& first_line, bool& at_end) {
+  at_end = false;
+  while (!eof_ && carry_.size() < chunk_bytes_) {
+    std::size_t old = carry_.size();
+    carry_.resize(old + chunk_bytes_);
+    std::size_t n = std::fread(carry_.data() + old, 1, chunk_bytes_, file_);
+    carry_.resize(old + n);
+    if (n == 0) {
+      if (std::ferror(file_)) throw DataError(path_, fmt::format("read error ({})", std::strerror(errno)));
+      eof_ = true;
+    }
+  }
+  if (carry_.empty()) return false;
+  std::size_t cut = carry_.size();
+  if (!eof_) {
+    auto nl = carry_.rfind('\n');
+    cut = nl == std::string::npos ? carry_.size() : nl + 1;  // a line longer than a chunk stays whole
+    if (nl == std::string::npos) {
+      // Keep reading until the line ends.
+      while (!eof_) {
+        std::size_t old = carry_.size();
+        carry_.resize(old + chunk_bytes_);
+        std::size_t n = std::fread(carry_.data() + old, 1, chunk_bytes_, file_);
+        carry_.resize(old + n);
+        if (n == 0) eof_ = true;
+        auto p = carry_.find('\n', old);
+        if (p != std::string::npos) {
+          cut = p + 1;
+          break;
+        }
+      }
+      if (eof_ && carry_.find('\n') == std::string::npos) cut = carry_.size();
+    }
+  }
+  text.assign(carry_, 0, cut);
+  carry_.erase(0, cut);
+  first_line = line_ + 1;
+  line_ += static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n'));
+  at_end = eof_ && carry_.empty();
+  return true;
 }
 
 }  // namespace pr

@@ -73,33 +73,81 @@ void JsonArrayStream::skip_ws() {
 }
 
 void JsonArrayStream::read_value(std::string* out) {
+  // Scans the buffer directly (this is the hot loop for large body files): spans of ordinary
+  // characters are copied at once; only quotes, escapes, brackets and separators are looked at.
   int depth = 0;
   bool in_string = false;
-  for (;;) {
-    int c = get();
-    if (c == EOF) truncated(depth > 0 || in_string ? "a value" : "the top-level object");
-    if (in_string) {
-      if (out) *out += static_cast<char>(c);
-      if (c == '\\') {
-        int d = get();
-        if (d == EOF) truncated("a string");
-        if (out) *out += static_cast<char>(d);
-      } else if (c == '"') {
-        in_string = false;
-        if (depth == 0) return;
-      }
-      continue;
-    }
+  if (pending_ >= 0) {  // a character handed back by skip_ws
+    const char c = static_cast<char>(pending_);
+    pending_ = -1;
     if (depth == 0 && (c == ',' || c == '}' || c == ']')) {
-      pending_ = c;
+      pending_ = static_cast<unsigned char>(c);
       return;
     }
-    if (out) *out += static_cast<char>(c);
+    if (out) *out += c;
     if (c == '"') in_string = true;
     else if (c == '{' || c == '[') ++depth;
-    else if (c == '}' || c == ']') {
-      if (--depth == 0) return;
+    else if (c == '\n') ++line_;
+  }
+  for (;;) {
+    if (pos_ >= buf_.size()) {
+      buf_.resize(1 << 20);
+      std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
+      buf_.resize(n);
+      pos_ = 0;
+      if (n == 0) truncated(depth > 0 || in_string ? "a value" : "the top-level object");
     }
+    const char* p = buf_.data() + pos_;
+    const char* end = buf_.data() + buf_.size();
+    const char* start = p;
+    for (; p < end; ++p) {
+      const char c = *p;
+      if (c == '\n') {
+        ++line_;
+        continue;
+      }
+      if (in_string) {
+        if (c == '\\') {
+          if (p + 1 < end) { ++p; if (*p == '\n') ++line_; continue; }
+          // The escaped character is in the next buffer: copy up to here and fetch it.
+          if (out) out->append(start, p + 1);
+          pos_ = buf_.size();
+          int d = get();
+          if (d == EOF) truncated("a string");
+          if (out) *out += static_cast<char>(d);
+          start = p = buf_.data() + pos_;
+          end = buf_.data() + buf_.size();
+          --p;
+          continue;
+        }
+        if (c == '"') {
+          in_string = false;
+          if (depth == 0) {
+            if (out) out->append(start, p + 1);
+            pos_ = static_cast<std::size_t>(p + 1 - buf_.data());
+            return;
+          }
+        }
+        continue;
+      }
+      if (depth == 0 && (c == ',' || c == '}' || c == ']')) {
+        if (out) out->append(start, p);
+        pos_ = static_cast<std::size_t>(p + 1 - buf_.data());
+        pending_ = static_cast<unsigned char>(c);
+        return;
+      }
+      if (c == '"') in_string = true;
+      else if (c == '{' || c == '[') ++depth;
+      else if (c == '}' || c == ']') {
+        if (--depth == 0) {
+          if (out) out->append(start, p + 1);
+          pos_ = static_cast<std::size_t>(p + 1 - buf_.data());
+          return;
+        }
+      }
+    }
+    if (out) out->append(start, p);
+    pos_ = buf_.size();
   }
 }
 
@@ -195,6 +243,8 @@ std::int64_t JsonCursor::integer() {
   if (p < s_.data() + s_.size() && (*p == '.' || *p == 'e' || *p == 'E')) {
     double d = number();  // integral value written as a float
     if (d != std::floor(d)) fail("expected an integer");
+    // 2^63 is exactly representable; anything at or beyond it does not fit.
+    if (d >= 9223372036854775808.0 || d < -9223372036854775808.0) fail("integer out of range");
     return static_cast<std::int64_t>(d);
   }
   i_ = p - s_.data();

@@ -25,6 +25,6 @@ std::unique_ptr<Source> open_object_poses(const std::string& path, TimeNs offset
 std::unique_ptr<Source> open_object_schema_trajectory(const std::string& path, TimeNs offset_ns = 0);
 
 /// Reads a unit quaternion, normalising it; throws DataError if it is far from unit length.
-Quat read_quat(const CsvReader& csv, int w, int x, int y, int z);
+Quat read_quat(const CsvRow& csv, int w, int x, int y, int z);
 
 }  // namespace pr

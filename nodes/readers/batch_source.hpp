@@ -6,6 +6,10 @@
 #include <memory>
 #include <spdlog/spdlog.h>
 #include <string>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+#include <fmt/format.h>
 
 #include "nodes/io/csv.hpp"
 #include "nodes/node.hpp"
@@ -61,70 +65,188 @@ class BatchQueue {
   std::deque<Envelope> ready_;
 };
 
-/// Reads a CSV row by row through `parse` (which fills one sample, returns false to skip the
-/// row silently, or throws DataError). Rows whose time does not increase are reported and
-/// skipped, so every batch is strictly time-ordered.
+/// A run of raw records of one file: the unit that is parsed on any thread.
+struct RawChunk {
+  std::size_t index = 0;            // 0, 1, 2, ... in file order
+  bool last = false;                // the file ends with this chunk
+  std::string text;                 // whole lines (CSV)
+  std::size_t first_line = 0;       // line number of the first line of `text`
+  std::vector<std::string> items;   // whole records (JSON array elements)
+  std::vector<std::size_t> item_lines;
+  std::string read_error, read_error_where;  // the file could not be read past this chunk
+  std::shared_ptr<FlowToken> token;  // back-pressure: released when the chunk's data is consumed
+};
+
+/// What parse_chunk hands to order_chunk; each source defines its own.
+struct ParsedChunk {
+  virtual ~ParsedChunk() = default;
+};
+
+/// A file source split in three so that parsing can run on several threads (oneTBB's
+/// "read → parallel parse → sequencer → serial" pattern): read_chunk cuts the file at record
+/// boundaries (serial, cheap), parse_chunk parses a chunk (pure, any thread), order_chunk checks
+/// time order across chunks and forms batches (serial, in chunk order). next() runs the three on
+/// the calling thread; both ways give the same envelopes.
+class ParallelSource : public Source {
+ public:
+  virtual bool read_chunk(RawChunk& out) = 0;
+  virtual std::unique_ptr<ParsedChunk> parse_chunk(const RawChunk& in) const = 0;
+  /// `in` is null for an empty end marker.
+  virtual void order_chunk(ParsedChunk* in, bool last, std::vector<Envelope>& out) = 0;
+
+  bool next(Envelope& out) override;
+
+ private:
+  std::deque<Envelope> ready_;
+  std::size_t index_ = 0;
+  bool done_ = false;
+};
+
+/// Samples parsed from one chunk, with the line each came from, and the errors of bad records
+/// (each placed before the sample that followed it).
+template <class Sample>
+struct ParsedSamples : ParsedChunk {
+  std::vector<Sample> samples;
+  std::vector<std::size_t> lines;
+  std::vector<std::pair<std::size_t, Envelope>> errors;  // (index into samples, report)
+  std::string read_error, read_error_where;               // reported after the samples
+};
+
+/// Orders parsed samples across chunks: times must increase (strict) or not decrease, per `key`
+/// (object uid) where several series share a file; bad ones become ErrorReports naming file:line.
 template <class Batch>
-class CsvBatchSource : public Source {
+class OrderedBatcher {
  public:
   using Sample = typename BatchQueue<Batch>::Sample;
-  using Parser = std::function<bool(const CsvReader&, Sample&)>;
+  using KeyFn = std::uint64_t (*)(const Sample&);
 
-  /// `strict`: times must increase row to row; otherwise they must not decrease (several
-  /// objects share a timestamp) and the parser checks per-object order itself.
-  CsvBatchSource(std::string name, std::unique_ptr<CsvReader> csv, Parser parse, bool strict = true,
-                 BatchLimits limits = {})
-      : name_(std::move(name)), csv_(std::move(csv)), parse_(std::move(parse)), strict_(strict), queue_(limits) {}
+  OrderedBatcher(std::string name, std::string path, bool strict, KeyFn key, BatchLimits limits)
+      : name_(std::move(name)), path_(std::move(path)), strict_(strict), key_(key), queue_(limits) {}
 
-  std::string name() const override { return name_; }
-
-  bool next(Envelope& out) override {
-    while (!queue_.pop(out)) {
-      if (done_) return false;
-      read_some();
+  void order(ParsedSamples<Sample>& in, bool last, std::vector<Envelope>& out) {
+    std::size_t next_error = 0;
+    for (std::size_t i = 0; i <= in.samples.size(); ++i) {
+      while (next_error < in.errors.size() && in.errors[next_error].first == i) error(std::move(in.errors[next_error++].second));
+      if (i == in.samples.size() || skipping_) continue;
+      add(in.samples[i], in.lines[i]);
     }
-    return true;
+    if (!in.read_error.empty()) error(error_envelope(name_, in.read_error_where, in.read_error, last_all_ == kNoTime ? 0 : last_all_));
+    if (last) queue_.flush();
+    Envelope r;
+    while (queue_.pop(r)) out.push_back(std::move(r));
   }
 
  private:
-  void read_some() {
-    for (int rows = 0; rows < 4096; ++rows) {
-      try {
-        if (!csv_->next()) {
-          done_ = true;
-          queue_.flush();
-          return;
-        }
-        Sample s;
-        if (!parse_(*csv_, s)) continue;
-        if (last_ != kNoTime && (s.t < last_ || (strict_ && s.t == last_))) {
-          throw DataError(csv_->where(), s.t == last_ ? "duplicate timestamp, row skipped"
-                                                      : "timestamp goes backwards, row skipped");
-        }
-        last_ = s.t;
-        queue_.add(std::move(s));
-      } catch (const DataError& e) {
-        spdlog::warn("{}", e.what());
-        queue_.push(error_envelope(name_, e.where(), e.what(), last_ == kNoTime ? 0 : last_));
-        if (++errors_ > 1000) {  // a file this broken is not worth reading on
-          queue_.push(error_envelope(name_, csv_->where(), "too many bad rows, rest of file skipped", last_, false));
-          done_ = true;
-          queue_.flush();
-          return;
-        }
-      }
-      if (queue_.has_ready()) return;
+  void add(const Sample& s, std::size_t line) {
+    TimeNs* last = &last_;
+    bool fresh = last_ == kNoTime;
+    if (key_) {
+      auto [it, inserted] = last_by_key_.try_emplace(key_(s), kNoTime);
+      last = &it->second;
+      fresh = inserted;
+    }
+    if (!fresh && (s.t < *last || (strict_ && s.t == *last))) {
+      const std::string where = fmt::format("{}:{}", path_, line);
+      error(error_envelope(name_, where,
+                           fmt::format("{}: {}", where, s.t == *last ? "duplicate timestamp, row skipped"
+                                                                     : "timestamp goes backwards, row skipped"),
+                           s.t));
+      return;
+    }
+    if (key_ && last_all_ != kNoTime && s.t < last_all_) {
+      // Rows of different objects must still come in time order.
+      const std::string where = fmt::format("{}:{}", path_, line);
+      error(error_envelope(name_, where, where + ": timestamp goes backwards, row skipped", s.t));
+      return;
+    }
+    *last = s.t;
+    last_all_ = last_all_ == kNoTime ? s.t : std::max(last_all_, s.t);
+    queue_.add(s);
+  }
+  void error(Envelope e) {
+    if (const auto* r = e.get<ErrorReport>()) spdlog::warn("{}", r->message);
+    queue_.push(std::move(e));
+    if (++errors_ == 1000) {  // a file this broken is not worth reading on
+      queue_.push(error_envelope(name_, path_, path_ + ": too many bad rows, rest of file skipped"));
+      skipping_ = true;
     }
   }
 
-  std::string name_;
-  std::unique_ptr<CsvReader> csv_;
-  Parser parse_;
+  std::string name_, path_;
   bool strict_;
+  KeyFn key_;
   BatchQueue<Batch> queue_;
-  TimeNs last_ = kNoTime;
-  bool done_ = false;
+  TimeNs last_ = kNoTime, last_all_ = kNoTime;
+  std::unordered_map<std::uint64_t, TimeNs> last_by_key_;
   int errors_ = 0;
+  bool skipping_ = false;
+};
+
+/// A CSV file read as time-ordered sample batches: `parse` fills one sample from a row (pure;
+/// returns false to skip a row silently, throws DataError for a bad row). Bad rows are reported
+/// in-band with file:line and skipped; the rest of the file goes on.
+template <class Batch>
+class CsvSource : public ParallelSource {
+ public:
+  using Sample = typename BatchQueue<Batch>::Sample;
+  using Parser = std::function<bool(const CsvRow&, Sample&)>;
+  using KeyFn = typename OrderedBatcher<Batch>::KeyFn;
+
+  CsvSource(std::string name, std::unique_ptr<CsvChunker> csv, Parser parse, bool strict = true, KeyFn key = nullptr,
+            BatchLimits limits = {})
+      : name_(std::move(name)), csv_(std::move(csv)), parse_(std::move(parse)),
+        batcher_(name_, csv_->path(), strict, key, limits) {}
+
+  std::string name() const override { return name_; }
+
+  bool read_chunk(RawChunk& c) override {
+    bool at_end = false;
+    if (!csv_->next(c.text, c.first_line, at_end)) {
+      c.last = true;
+      return false;
+    }
+    c.last = at_end;
+    return true;
+  }
+
+  std::unique_ptr<ParsedChunk> parse_chunk(const RawChunk& c) const override {
+    auto out = std::make_unique<ParsedSamples<Sample>>();
+    CsvRow row(&csv_->path(), &csv_->header());
+    std::string_view text(c.text);
+    std::size_t line = c.first_line;
+    while (!text.empty()) {
+      const auto nl = text.find('\n');
+      const bool final_line = nl == std::string_view::npos;
+      std::string_view l = text.substr(0, nl);
+      text.remove_prefix(final_line ? text.size() : nl + 1);
+      if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
+      if (!l.empty()) {
+        try {
+          row.set(l, line, c.last && final_line);
+          Sample s;
+          if (parse_(row, s)) {
+            out->samples.push_back(std::move(s));
+            out->lines.push_back(line);
+          }
+        } catch (const DataError& e) {
+          out->errors.push_back({out->samples.size(), error_envelope(name_, e.where(), e.what())});
+        }
+      }
+      ++line;
+    }
+    return out;
+  }
+
+  void order_chunk(ParsedChunk* in, bool last, std::vector<Envelope>& out) override {
+    ParsedSamples<Sample> empty;
+    batcher_.order(in ? static_cast<ParsedSamples<Sample>&>(*in) : empty, last, out);
+  }
+
+ private:
+  std::string name_;
+  std::unique_ptr<CsvChunker> csv_;
+  Parser parse_;
+  OrderedBatcher<Batch> batcher_;
 };
 
 }  // namespace pr

@@ -55,7 +55,8 @@ TEST(GraphSpec, ParsesNodesAndParams) {
 
 // Whitespace of any kind and amount, '!' with or without spaces around it.
 TEST(GraphSpec, WhitespaceAndBangSpacing) {
-  GraphSpec g = parse_graph_line("  \tadt_reader  path=/data/rec\t!gaze_projector!  prime_detector window_s=10\n ");
+  GraphSpec g =
+      parse_graph_line("  \tadt_reader  path=/data/rec\t!gaze_projector!  prime_detector window_s=10\n ");
   ASSERT_EQ(g.nodes.size(), 3u);
   EXPECT_EQ(g.nodes[0].type, "adt_reader");
   EXPECT_EQ(g.nodes[0].params.str("path"), "/data/rec");
@@ -86,10 +87,11 @@ TEST(GraphSpec, QuotedValuesAndEscapes) {
 
 // parse(to_line(g)) gives the same nodes and parameters, including values that need quoting.
 TEST(GraphSpec, ToLineRoundTrip) {
-  for (const char* line : {"a k=v ! b ! c x=1 y=\"two words\"",
-                           "adt_reader path=/data/adt/rec1 ! gaze_projector ! prime_detector window_s=10 near_miss_m=0.05",
-                           R"(n a="x ! y" b="say \"hi\"" c="back\\slash" d="" e=k=v g="tab	here" h=plain\back)",
-                           "x ! y ! z"}) {
+  for (const char* line :
+       {"a k=v ! b ! c x=1 y=\"two words\"",
+        "adt_reader path=/data/adt/rec1 ! gaze_projector ! prime_detector window_s=10 near_miss_m=0.05",
+        R"(n a="x ! y" b="say \"hi\"" c="back\\slash" d="" e=k=v g="tab	here" h=plain\back)",
+        "x ! y ! z"}) {
     SCOPED_TRACE(line);
     GraphSpec g = parse_graph_line(line);
     const std::string again = g.to_line();
@@ -105,7 +107,7 @@ TEST(GraphSpec, ToLineRoundTrip) {
   EXPECT_EQ(parse_graph_line("a k=v ! b").to_line(), "a k=v ! b");
 }
 
-// BUG: needs_quotes() (graph_spec.cpp) only quotes values containing ' ', '\t', '"' or '!', and
+// Regression (was a bug, now fixed): needs_quotes() (graph_spec.cpp) only quotes values containing ' ', '\t', '"' or '!', and
 // tokenize() splits unquoted text on '\n' and '\r' too. A value with a line break is therefore written
 // unquoted by to_line() and does not survive parse(to_line(g)): "n v=line1\nline2" re-parses as
 // parameter v=line1 followed by the bare token "line2" -> ConfigError ("expected key=value").
@@ -164,8 +166,18 @@ TEST(GraphSpec, ErrorsNameTheElement) {
 // ================================================================== Params
 
 TEST(Params, TypedGettersAndDefaults) {
-  Params p(KV{{"s", "text"}, {"r", "-1.5e-3"}, {"i", "-42"}, {"big", "9223372036854775807"}, {"t", "true"},
-              {"f", "off"}, {"one", "1"}, {"zero", "0"}, {"yes", "yes"}, {"no", "no"}, {"on", "on"}, {"false", "false"},
+  Params p(KV{{"s", "text"},
+              {"r", "-1.5e-3"},
+              {"i", "-42"},
+              {"big", "9223372036854775807"},
+              {"t", "true"},
+              {"f", "off"},
+              {"one", "1"},
+              {"zero", "0"},
+              {"yes", "yes"},
+              {"no", "no"},
+              {"on", "on"},
+              {"false", "false"},
               {"int_as_real", "10"}});
   EXPECT_EQ(p.str("s"), "text");
   EXPECT_EQ(p.str("absent", "dflt"), "dflt");
@@ -195,8 +207,19 @@ TEST(Params, TypedGettersAndDefaults) {
 
 // Bad numbers and flags are ConfigErrors naming the parameter and its value.
 TEST(Params, BadValuesAreConfigErrors) {
-  Params p(KV{{"a", "abc"}, {"b", "1.5x"}, {"c", ""}, {"d", "nan"}, {"e", "inf"}, {"g", "1e999"}, {"h", " 1"},
-              {"i", "1.5"}, {"j", "9223372036854775808"}, {"k", "12abc"}, {"l", "maybe"}, {"m", "TRUE"}, {"n", "0x10"}});
+  Params p(KV{{"a", "abc"},
+              {"b", "1.5x"},
+              {"c", ""},
+              {"d", "nan"},
+              {"e", "inf"},
+              {"g", "1e999"},
+              {"h", " 1"},
+              {"i", "1.5"},
+              {"j", "9223372036854775808"},
+              {"k", "12abc"},
+              {"l", "maybe"},
+              {"m", "TRUE"},
+              {"n", "0x10"}});
   for (const char* k : {"a", "b", "c", "d", "e", "g", "h", "n"}) {
     SCOPED_TRACE(k);
     std::string msg = config_error([&] { p.real(k, 0); });
@@ -256,7 +279,8 @@ TEST(Params, CheckAllUsedCatchesUnknownParameter) {
 
 // Parameters parsed from a graph line feed the same getters.
 TEST(Params, FromGraphLine) {
-  GraphSpec g = parse_graph_line("prime_detector window_s=7.5 datasets=adt,hot3d exclude_initial_fixation=yes");
+  GraphSpec g =
+      parse_graph_line("prime_detector window_s=7.5 datasets=adt,hot3d exclude_initial_fixation=yes");
   const Params& p = g.nodes.at(0).params;
   EXPECT_EQ(p.real("window_s", 10), 7.5);
   EXPECT_EQ(p.list("datasets"), (std::vector<std::string>{"adt", "hot3d"}));

@@ -31,7 +31,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Joint j of frame k: distinct, non-round values so a swapped index or axis shows.
 BodyPose body_pose(int k) {
   BodyPose p;
-  for (int j = 0; j < kBodyJoints; ++j) p[j] = Vec3(0.125 * j + k, -0.5 * j - 0.01 * k, 1.0 / (j + 1) + 1e-3 * k);
+  for (int j = 0; j < kBodyJoints; ++j)
+    p[j] = Vec3(0.125 * j + k, -0.5 * j - 0.01 * k, 1.0 / (j + 1) + 1e-3 * k);
   return p;
 }
 
@@ -88,7 +89,8 @@ StreamInfo stream_info() {
 ObjectInfoBatch object_info() {
   ObjectInfoBatch b;
   b.objects.push_back({1, "mug", "kitchenware", true, true, Vec3(-0.05, -0.05, 0), Vec3(0.05, 0.05, 0.1)});
-  b.objects.push_back({0xffffffffffffffffull, "table", "furniture", false, false, Vec3::Zero(), Vec3::Zero()});
+  b.objects.push_back(
+      {0xffffffffffffffffull, "table", "furniture", false, false, Vec3::Zero(), Vec3::Zero()});
   b.objects.push_back({42, "", "", false, true, Vec3(-1, -2, -3), Vec3(1, 2, 3)});
   return b;
 }
@@ -182,13 +184,19 @@ EndOfStream end_of_stream() {
   return e;
 }
 
-ErrorReport error_report() { return {"mps_reader", "eye_gaze.csv:12", "column 'depth_m': not a number 'x'", true}; }
+ErrorReport error_report() {
+  return {"mps_reader", "eye_gaze.csv:12", "column 'depth_m': not a number 'x'", true};
+}
 
 // One canonical payload per type, in MsgType order.
 std::vector<Payload> canonical_payloads() {
-  return {stream_info(),     object_info(),  pose_batch(),   gaze_sample_batch(), gaze_ray_batch(),
-          object_state_batch(), body_batch(), hand_batch(),  event_batch(),       prime(),
-          discard(),         sequence(),     end_of_stream(), error_report()};
+  return {stream_info(),    object_info(),
+          pose_batch(),     gaze_sample_batch(),
+          gaze_ray_batch(), object_state_batch(),
+          body_batch(),     hand_batch(),
+          event_batch(),    prime(),
+          discard(),        sequence(),
+          end_of_stream(),  error_report()};
 }
 
 Header canonical_header(const Payload& p) {
@@ -231,7 +239,8 @@ bool same_payload(const Payload& a, const Payload& b) {
     if (x->samples.size() != y.samples.size()) return false;
     for (std::size_t i = 0; i < x->samples.size(); ++i) {
       const auto &s = x->samples[i], &r = y.samples[i];
-      if (s.t != r.t || s.origin != r.origin || s.dir != r.dir || !same_double(s.depth_m, r.depth_m)) return false;
+      if (s.t != r.t || s.origin != r.origin || s.dir != r.dir || !same_double(s.depth_m, r.depth_m))
+        return false;
     }
     return true;
   }
@@ -245,7 +254,10 @@ std::string type_name(const Payload& p) { return to_string(type_of(p)); }
 struct Mp {
   msgpack::sbuffer buf;
   msgpack::packer<msgpack::sbuffer> pk{&buf};
-  Mp& key(const std::string& k) { pk.pack(k); return *this; }
+  Mp& key(const std::string& k) {
+    pk.pack(k);
+    return *this;
+  }
   Mp& bin(const std::string& bytes) {
     pk.pack_bin(static_cast<std::uint32_t>(bytes.size()));
     pk.pack_bin_body(bytes.data(), static_cast<std::uint32_t>(bytes.size()));
@@ -255,9 +267,12 @@ struct Mp {
 };
 
 template <class T>
-std::string raw(const std::vector<T>& v) { return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T)); }
+std::string raw(const std::vector<T>& v) {
+  return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
 
-std::string header_bytes(MsgType type, StreamId stream = 7, std::uint64_t seq = 3, std::uint16_t version = kSchemaVersion) {
+std::string header_bytes(MsgType type, StreamId stream = 7, std::uint64_t seq = 3,
+                         std::uint16_t version = kSchemaVersion) {
   Header h;
   h.type = static_cast<std::uint16_t>(type);
   h.version = version;
@@ -360,9 +375,9 @@ TEST(CodecRoundTrip, EmptyBatchesAndSequenceWithoutJoints) {
   Sequence s = sequence();
   s.joints.clear();
   s.n_frames = 0;
-  std::vector<Payload> payloads = {ObjectInfoBatch{}, PoseBatch{},  GazeSampleBatch{}, GazeRayBatch{},
-                                   ObjectStateBatch{}, BodyBatch{}, HandBatch{},       EventBatch{},
-                                   EndOfStream{},    StreamInfo{}, ErrorReport{},     s};
+  std::vector<Payload> payloads = {ObjectInfoBatch{},  PoseBatch{},  GazeSampleBatch{}, GazeRayBatch{},
+                                   ObjectStateBatch{}, BodyBatch{},  HandBatch{},       EventBatch{},
+                                   EndOfStream{},      StreamInfo{}, ErrorReport{},     s};
   for (const auto& p : payloads) {
     SCOPED_TRACE(type_name(p));
     Envelope out = decode(encode_header(canonical_header(p)), encode_payload(p));
@@ -399,7 +414,7 @@ TEST(CodecRoundTrip, SpecialDoubles) {
   EXPECT_EQ(decode(encode_header(canonical_header(p)), encode_payload(p)).get<Prime>()->delta_m, 0.0);
 }
 
-// BUG: decode_body(kEndOfStream) looks each counter up again by k.c_str(), so a counter name with an
+// Regression (was a bug, now fixed): decode_body(kEndOfStream) looks each counter up again by k.c_str(), so a counter name with an
 // embedded NUL byte is truncated at the NUL and its value silently becomes 0 (codec.cpp, the
 // kEndOfStream case: `e.counters[k] = cm.i64(k.c_str())`). msgpack strings are length-delimited and
 // every other string field round-trips such names; the counter should come back with its value.
@@ -485,7 +500,8 @@ TEST(CodecHostile, EveryTruncation) {
         EXPECT_STRNE(e.what(), "");
       }
     }
-    const std::string where = fmt::format("stream {} seq {}", canonical_header(p).stream, canonical_header(p).seq);
+    const std::string where =
+        fmt::format("stream {} seq {}", canonical_header(p).stream, canonical_header(p).seq);
     for (std::size_t n = 0; n < enc.payload.size(); ++n) {
       std::string msg = decode_error(enc.header, std::string_view(enc.payload).substr(0, n));
       EXPECT_NE(msg.find(where), std::string::npos) << "prefix " << n << ": " << msg;
@@ -514,9 +530,10 @@ TEST(CodecHostile, RandomBytes) {
     for (auto& c : s) c = static_cast<char>(rng() & 0xff);
     return s;
   };
-  const std::vector<MsgType> types = {MsgType::kStreamInfo, MsgType::kObjectInfo, MsgType::kPose, MsgType::kGazeSample,
-                                      MsgType::kGazeRay,    MsgType::kObjectState, MsgType::kBody, MsgType::kHand,
-                                      MsgType::kEvent,      MsgType::kPrime,      MsgType::kDiscard, MsgType::kSequence,
+  const std::vector<MsgType> types = {MsgType::kStreamInfo,  MsgType::kObjectInfo, MsgType::kPose,
+                                      MsgType::kGazeSample,  MsgType::kGazeRay,    MsgType::kObjectState,
+                                      MsgType::kBody,        MsgType::kHand,       MsgType::kEvent,
+                                      MsgType::kPrime,       MsgType::kDiscard,    MsgType::kSequence,
                                       MsgType::kEndOfStream, MsgType::kError};
   for (int i = 0; i < 4000; ++i) {
     std::string p = random_bytes(96);
@@ -540,7 +557,8 @@ TEST(CodecHostile, SingleByteMutations) {
       for (unsigned v : {0x00u, 0xffu, orig ^ 0x01u, orig ^ 0x80u, 0xc1u, 0xdfu, orig + 1u}) {
         std::string m = enc.payload;
         m[i] = static_cast<char>(v);
-        (decodes_or_decode_error(enc.header, m, fmt::format("payload byte {} = {:#x}", i, v)) ? decoded : rejected)++;
+        (decodes_or_decode_error(enc.header, m, fmt::format("payload byte {} = {:#x}", i, v)) ? decoded
+                                                                                              : rejected)++;
       }
       if (::testing::Test::HasFailure()) return;
     }
@@ -548,7 +566,8 @@ TEST(CodecHostile, SingleByteMutations) {
       for (unsigned v : {0x00u, 0xffu, 0x02u, 0x7fu, 0xc1u}) {
         std::string m = enc.header;
         m[i] = static_cast<char>(v);
-        (decodes_or_decode_error(m, enc.payload, fmt::format("header byte {} = {:#x}", i, v)) ? decoded : rejected)++;
+        (decodes_or_decode_error(m, enc.payload, fmt::format("header byte {} = {:#x}", i, v)) ? decoded
+                                                                                              : rejected)++;
       }
     }
   }
@@ -560,7 +579,8 @@ TEST(CodecHostile, SingleByteMutations) {
 // A batch whose "n" claims more samples than its bytes hold is rejected before any big allocation.
 TEST(CodecHostile, SampleCountBeyondBytes) {
   const std::string h = header_bytes(MsgType::kGazeSample, 1, 2);
-  for (std::uint64_t n : {std::uint64_t{1} << 20, std::uint64_t{1} << 40, std::numeric_limits<std::uint64_t>::max()}) {
+  for (std::uint64_t n :
+       {std::uint64_t{1} << 20, std::uint64_t{1} << 40, std::numeric_limits<std::uint64_t>::max()}) {
     Mp m;
     m.pk.pack_map(4);
     m.key("n").pk.pack_uint64(n);
@@ -721,48 +741,157 @@ TEST(CodecHostile, WrongFieldTypes) {
     const char* expect;
   };
   std::vector<Case> cases = {
-      {MsgType::kStreamInfo, [](Mp& m) { m.pk.pack_map(1); m.key("dataset").pk.pack_uint8(5); }, "stream_info.dataset"},
-      {MsgType::kStreamInfo, [](Mp& m) { m.pk.pack_map(1); m.key("has_pose").pk.pack("yes"); }, "expected bool"},
-      {MsgType::kStreamInfo, [](Mp& m) { m.pk.pack_map(1); m.key("world_up").pk.pack("x"); }, "world_up"},
-      {MsgType::kStreamInfo, [](Mp& m) { m.pk.pack_map(1); m.key("world_up").pk.pack(""); }, "world_up"},
       {MsgType::kStreamInfo,
-       [](Mp& m) { m.pk.pack_map(1); m.key("device_T_gaze").pk.pack(std::vector<double>(6, 0.0)); }, "device_T_gaze"},
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("dataset").pk.pack_uint8(5);
+       },
+       "stream_info.dataset"},
       {MsgType::kStreamInfo,
-       [](Mp& m) { m.pk.pack_map(1); m.key("device_T_gaze").pk.pack(std::vector<std::string>(7, "a")); }, "device_T_gaze"},
-      {MsgType::kPose, [](Mp& m) { m.pk.pack_map(1); m.key("n").pk.pack_int64(-1); }, "expected unsigned integer"},
-      {MsgType::kPose, [](Mp& m) { m.pk.pack_map(1); m.key("n").pk.pack_double(2.5); }, "pose.n"},
-      {MsgType::kObjectInfo, [](Mp& m) { m.pk.pack_map(1); m.key("objects").pk.pack_map(0); }, "objects"},
-      {MsgType::kObjectInfo, [](Mp& m) { m.pk.pack_map(0); }, "missing field 'objects'"},
-      {MsgType::kObjectInfo,
-       [](Mp& m) { m.pk.pack_map(1); m.key("objects").pk.pack_array(1); m.pk.pack_uint8(3); }, "objects[0]"},
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("has_pose").pk.pack("yes");
+       },
+       "expected bool"},
+      {MsgType::kStreamInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("world_up").pk.pack("x");
+       },
+       "world_up"},
+      {MsgType::kStreamInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("world_up").pk.pack("");
+       },
+       "world_up"},
+      {MsgType::kStreamInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("device_T_gaze").pk.pack(std::vector<double>(6, 0.0));
+       },
+       "device_T_gaze"},
+      {MsgType::kStreamInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("device_T_gaze").pk.pack(std::vector<std::string>(7, "a"));
+       },
+       "device_T_gaze"},
+      {MsgType::kPose,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("n").pk.pack_int64(-1);
+       },
+       "expected unsigned integer"},
+      {MsgType::kPose,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("n").pk.pack_double(2.5);
+       },
+       "pose.n"},
       {MsgType::kObjectInfo,
        [](Mp& m) {
-         m.pk.pack_map(1); m.key("objects").pk.pack_array(1);
-         m.pk.pack_map(1); m.key("box_min").pk.pack(std::vector<double>{1, 2});
-       }, "box_min"},
-      {MsgType::kEvent, [](Mp& m) { m.pk.pack_map(1); m.key("events").pk.pack("none"); }, "events"},
+         m.pk.pack_map(1);
+         m.key("objects").pk.pack_map(0);
+       },
+       "objects"},
+      {MsgType::kObjectInfo, [](Mp& m) { m.pk.pack_map(0); }, "missing field 'objects'"},
+      {MsgType::kObjectInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("objects").pk.pack_array(1);
+         m.pk.pack_uint8(3);
+       },
+       "objects[0]"},
+      {MsgType::kObjectInfo,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("objects").pk.pack_array(1);
+         m.pk.pack_map(1);
+         m.key("box_min").pk.pack(std::vector<double>{1, 2});
+       },
+       "box_min"},
       {MsgType::kEvent,
-       [](Mp& m) { m.pk.pack_map(1); m.key("events").pk.pack_array(1); m.pk.pack_map(1); m.key("t_event").pk.pack_double(1.5); },
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("events").pk.pack("none");
+       },
+       "events"},
+      {MsgType::kEvent,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("events").pk.pack_array(1);
+         m.pk.pack_map(1);
+         m.key("t_event").pk.pack_double(1.5);
+       },
        "t_event"},
       {MsgType::kEvent,
-       [](Mp& m) { m.pk.pack_map(1); m.key("events").pk.pack_array(1); m.pk.pack_map(1); m.key("action").pk.pack("jump"); },
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("events").pk.pack_array(1);
+         m.pk.pack_map(1);
+         m.key("action").pk.pack("jump");
+       },
        "unknown action 'jump'"},
       {MsgType::kEvent,
        [](Mp& m) {
-         m.pk.pack_map(1); m.key("events").pk.pack_array(1);
-         m.pk.pack_map(1); m.key("t_event").pk.pack_uint64(std::uint64_t{1} << 63);
-       }, "out of range"},
-      {MsgType::kPrime, [](Mp& m) { m.pk.pack_map(1); m.key("t_prime").pk.pack(0); }, "missing field 'event'"},
+         m.pk.pack_map(1);
+         m.key("events").pk.pack_array(1);
+         m.pk.pack_map(1);
+         m.key("t_event").pk.pack_uint64(std::uint64_t{1} << 63);
+       },
+       "out of range"},
       {MsgType::kPrime,
-       [](Mp& m) { m.pk.pack_map(2); m.key("event").pk.pack_map(0); m.key("delta_m").pk.pack("far"); }, "prime.delta_m"},
-      {MsgType::kDiscard, [](Mp& m) { m.pk.pack_map(1); m.key("event").pk.pack_array(0); }, "expected a map"},
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("t_prime").pk.pack(0);
+       },
+       "missing field 'event'"},
+      {MsgType::kPrime,
+       [](Mp& m) {
+         m.pk.pack_map(2);
+         m.key("event").pk.pack_map(0);
+         m.key("delta_m").pk.pack("far");
+       },
+       "prime.delta_m"},
+      {MsgType::kDiscard,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("event").pk.pack_array(0);
+       },
+       "expected a map"},
       {MsgType::kSequence,
-       [](Mp& m) { m.pk.pack_map(2); m.key("event").pk.pack_map(0); m.key("text").pk.pack_nil(); }, "sequence.text"},
-      {MsgType::kEndOfStream, [](Mp& m) { m.pk.pack_map(1); m.key("counters").pk.pack_array(0); }, "counters"},
+       [](Mp& m) {
+         m.pk.pack_map(2);
+         m.key("event").pk.pack_map(0);
+         m.key("text").pk.pack_nil();
+       },
+       "sequence.text"},
       {MsgType::kEndOfStream,
-       [](Mp& m) { m.pk.pack_map(1); m.key("counters").pk.pack_map(1); m.key("x").pk.pack(0.5); }, "counters.x"},
-      {MsgType::kError, [](Mp& m) { m.pk.pack_map(1); m.key("fatal").pk.pack_uint8(1); }, "error.fatal"},
-      {MsgType::kError, [](Mp& m) { m.pk.pack_array(4); for (int i = 0; i < 4; ++i) m.pk.pack("s"); }, "expected a map"},
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("counters").pk.pack_array(0);
+       },
+       "counters"},
+      {MsgType::kEndOfStream,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("counters").pk.pack_map(1);
+         m.key("x").pk.pack(0.5);
+       },
+       "counters.x"},
+      {MsgType::kError,
+       [](Mp& m) {
+         m.pk.pack_map(1);
+         m.key("fatal").pk.pack_uint8(1);
+       },
+       "error.fatal"},
+      {MsgType::kError,
+       [](Mp& m) {
+         m.pk.pack_array(4);
+         for (int i = 0; i < 4; ++i) m.pk.pack("s");
+       },
+       "expected a map"},
       {MsgType::kGazeRay, [](Mp& m) { m.pk.pack("not a map"); }, "expected a map"},
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {
@@ -777,19 +906,49 @@ TEST(CodecHostile, WrongFieldTypes) {
 
 // Header fields of the wrong type or range; these fail before stream/seq are known.
 TEST(CodecHostile, BadHeaders) {
-  auto hdr = [](const std::function<void(Mp&)>& f) { Mp m; f(m); return m.str(); };
+  auto hdr = [](const std::function<void(Mp&)>& f) {
+    Mp m;
+    f(m);
+    return m.str();
+  };
   const std::vector<std::string> bad = {
       hdr([](Mp& m) { m.pk.pack_map(0); }),
-      hdr([](Mp& m) { m.pk.pack_array(3); for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1); }),
-      hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_uint32(70000); for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1); }),
-      hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_int8(-1); for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1); }),
-      hdr([](Mp& m) { m.pk.pack_array(4); m.pk.pack_uint8(1); m.pk.pack_uint8(1); m.pk.pack("s"); m.pk.pack_uint8(1); }),
-      hdr([](Mp& m) { m.pk.pack_array(5); for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1); m.pk.pack_double(1.5); }),
       hdr([](Mp& m) {
-        m.pk.pack_array(5); for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1);
+        m.pk.pack_array(3);
+        for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1);
+      }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(4);
+        m.pk.pack_uint32(70000);
+        for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1);
+      }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(4);
+        m.pk.pack_int8(-1);
+        for (int i = 0; i < 3; ++i) m.pk.pack_uint8(1);
+      }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(4);
+        m.pk.pack_uint8(1);
+        m.pk.pack_uint8(1);
+        m.pk.pack("s");
+        m.pk.pack_uint8(1);
+      }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(5);
+        for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1);
+        m.pk.pack_double(1.5);
+      }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(5);
+        for (int i = 0; i < 4; ++i) m.pk.pack_uint8(1);
         m.pk.pack_uint64(std::uint64_t{1} << 63);  // t_capture beyond int64
       }),
-      hdr([](Mp& m) { m.pk.pack_array(7); for (int i = 0; i < 6; ++i) m.pk.pack_uint8(1); m.pk.pack_uint64(1ull << 32); }),
+      hdr([](Mp& m) {
+        m.pk.pack_array(7);
+        for (int i = 0; i < 6; ++i) m.pk.pack_uint8(1);
+        m.pk.pack_uint64(1ull << 32);
+      }),
       hdr([](Mp& m) { m.pk.pack_uint8(1); }),
   };
   for (std::size_t i = 0; i < bad.size(); ++i) {
@@ -827,7 +986,8 @@ TEST(CodecForward, UnknownPayloadKeysAreIgnored) {
   for (const auto& s : pb.samples) {
     t.push_back(s.t);
     pos.insert(pos.end(), {s.world_T_device.t.x(), s.world_T_device.t.y(), s.world_T_device.t.z()});
-    quat.insert(quat.end(), {s.world_T_device.q.w(), s.world_T_device.q.x(), s.world_T_device.q.y(), s.world_T_device.q.z()});
+    quat.insert(quat.end(), {s.world_T_device.q.w(), s.world_T_device.q.x(), s.world_T_device.q.y(),
+                             s.world_T_device.q.z()});
   }
   Mp p;
   p.pk.pack_map(5);

@@ -216,8 +216,9 @@ TEST(Csv, EmptyAndMissingFiles) {
 
 // real() accepts finite numbers only and names the column, the file:line and the bad text.
 TEST(Csv, RealRejectsNonFiniteAndGarbage) {
-  const auto path =
-      csv_file("real.csv", "x,depth_m\n1,nan\n2,inf\n3,abc\n4,-INF\n5,1e999\n6,1.5x\n7,\n8,0x10\n9,NaN\n10, 1.5 \n11,+2\n12,-1.25e-3\n");
+  const auto path = csv_file("real.csv",
+                             "x,depth_m\n1,nan\n2,inf\n3,abc\n4,-INF\n5,1e999\n6,1.5x\n7,\n8,0x10\n9,NaN\n10,"
+                             " 1.5 \n11,+2\n12,-1.25e-3\n");
   CsvReader r(path);
   const int d = r.require("depth_m");
   for (int line = 2; line <= 11; ++line) {
@@ -236,7 +237,7 @@ TEST(Csv, RealRejectsNonFiniteAndGarbage) {
   EXPECT_FALSE(r.next());
 }
 
-// BUG: parse_double strips one leading '+' and then lets from_chars parse the rest, so "+-1" (not a
+// Regression (was a bug, now fixed): parse_double strips one leading '+' and then lets from_chars parse the rest, so "+-1" (not a
 // number) reads as -1 instead of failing (csv.cpp parse_double: `if (s.front() == '+') s.remove_prefix(1)`
 // is followed by a from_chars that accepts a '-' sign).
 TEST(Csv, PlusMinusIsNotANumber) {
@@ -258,7 +259,7 @@ TEST(Csv, RealOrOnEmptyField) {
   ASSERT_TRUE(r.next());
   EXPECT_EQ(r.real_or(1, 3.0), 3.0);
   EXPECT_THROW(r.real_or(2, 3.0), DataError);  // present but not a number
-  EXPECT_THROW(r.real(1), DataError);           // real() does not accept empty
+  EXPECT_THROW(r.real(1), DataError);          // real() does not accept empty
   EXPECT_THROW(r.field(3), DataError);
   EXPECT_THROW(r.field(-1), DataError);
 }
@@ -351,7 +352,8 @@ TEST(Csv, RowsCrossingBufferBoundaries) {
   std::string text = "i,sq,tag\n";
   int rows = 0;
   while (text.size() < 5 * kBuf / 2) {
-    text += fmt::format("{},{},{}\n", rows, static_cast<long long>(rows) * rows, std::string(rows % 37, 'a' + rows % 26));
+    text += fmt::format("{},{},{}\n", rows, static_cast<long long>(rows) * rows,
+                        std::string(rows % 37, 'a' + rows % 26));
     ++rows;
   }
   CsvReader r(csv_file("cross.csv", text));
@@ -405,10 +407,21 @@ TEST(Csv, LineNumbersAcrossEverything) {
   while (text.size() < 3 * kBuf / 2) {
     ++line;
     switch (line % 5) {
-      case 0: text += "\r\n"; break;                            // empty CRLF line
-      case 1: text += "1,2,3\n"; bad.push_back(line); break;    // too many fields
-      case 2: text += std::string(line % 1000, 'q') + "\n"; bad.push_back(line); break;  // too few
-      default: text += fmt::format("{},{}\r\n", t, t * 0.5); good.push_back({line, t}); ++t;
+      case 0:
+        text += "\r\n";
+        break;  // empty CRLF line
+      case 1:
+        text += "1,2,3\n";
+        bad.push_back(line);
+        break;  // too many fields
+      case 2:
+        text += std::string(line % 1000, 'q') + "\n";
+        bad.push_back(line);
+        break;  // too few
+      default:
+        text += fmt::format("{},{}\r\n", t, t * 0.5);
+        good.push_back({line, t});
+        ++t;
     }
   }
   CsvReader r(csv_file("mix.csv", text));

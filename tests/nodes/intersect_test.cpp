@@ -66,7 +66,8 @@ TEST(SlabTest, ObliqueHitAndMiss) {
 
 // An origin inside the box is a hit (t_near < 0 ≤ t_far), whichever way the ray looks.
 TEST(SlabTest, OriginInsideBoxIsHit) {
-  for (const Vec3& d : {Vec3(0, 0, 1), Vec3(0, 0, -1), Vec3(1, 1, 1).normalized(), Vec3(-0.3, 0.9, 0.1).normalized()}) {
+  for (const Vec3& d :
+       {Vec3(0, 0, 1), Vec3(0, 0, -1), Vec3(1, 1, 1).normalized(), Vec3(-0.3, 0.9, 0.1).normalized()}) {
     SlabResult s = slab_test(Vec3(0.1, -0.2, 5.3), d, kLo, kHi);
     EXPECT_TRUE(s.hit);
     EXPECT_LT(s.t_near, 0);
@@ -191,11 +192,11 @@ TEST(Intersect, NearMissGapSweep) {
     double gap;
     bool near;
   };
-  for (const Case& k : {Case{0.02, true}, Case{0.03, true}, Case{0.04, true}, Case{0.049, true}, Case{0.051, false},
-                        Case{0.08, false}, Case{0.10, false}, Case{0.12, false}}) {
+  for (const Case& k : {Case{0.02, true}, Case{0.03, true}, Case{0.04, true}, Case{0.049, true},
+                        Case{0.051, false}, Case{0.08, false}, Case{0.10, false}, Case{0.12, false}}) {
     SCOPED_TRACE(k.gap);
     const Vec3 p_c = c + Vec3(half + k.gap, 0, 0);  // closest point of the ray to the centre
-    const Vec3 o = p_c - 1.5 * d;                     // origin 1.5 m before it
+    const Vec3 o = p_c - 1.5 * d;                   // origin 1.5 m before it
     IntersectResult r = intersect(o, d, cube);
     EXPECT_FALSE(r.hit);
     EXPECT_NEAR(r.delta, k.gap, 1e-9);
@@ -219,7 +220,8 @@ TEST(Intersect, GapExactlyThresholdIsNearMiss) {
   EXPECT_EQ(r.delta, 0.05);
   EXPECT_TRUE(r.near_miss);
   // A threshold one ulp below δ turns it off.
-  EXPECT_FALSE(intersect(Vec3(0.0625 + 0.05, 0, 0), Vec3(0, 0, 1), cube, std::nextafter(0.05, 0.0)).near_miss);
+  EXPECT_FALSE(
+      intersect(Vec3(0.0625 + 0.05, 0, 0), Vec3(0, 0, 1), cube, std::nextafter(0.05, 0.0)).near_miss);
   // The threshold parameter is honoured.
   EXPECT_TRUE(intersect(Vec3(0.0625 + 0.08, 0, 0), Vec3(0, 0, 1), cube, 0.1).near_miss);
   EXPECT_FALSE(intersect(Vec3(0.0625 + 0.08, 0, 0), Vec3(0, 0, 1), cube).near_miss);

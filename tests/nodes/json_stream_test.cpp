@@ -139,13 +139,14 @@ TEST(JsonArrayStream, MissingKey) {
 }
 
 TEST(JsonArrayStream, BadTopLevel) {
-  for (const std::string text : {"[1, 2]", "", "   ", "{\"frames\": 5}", "{\"frames\": {\"a\": 1}}", "{frames: []}",
-                                 "{\"frames\" []}"}) {
+  for (const std::string text : {"[1, 2]", "", "   ", "{\"frames\": 5}", "{\"frames\": {\"a\": 1}}",
+                                 "{frames: []}", "{\"frames\" []}"}) {
     SCOPED_TRACE(text);
     const auto path = json_file("bad.json", text);
     data_error([&] { JsonArrayStream s(path, "frames"); });
   }
-  std::string msg = data_error([&] { JsonArrayStream s(json_file("notarr.json", "{\"frames\": 5}"), "frames"); });
+  std::string msg =
+      data_error([&] { JsonArrayStream s(json_file("notarr.json", "{\"frames\": 5}"), "frames"); });
   EXPECT_TRUE(contains(msg, "not an array")) << msg;
   const std::string nowhere = test::temp_dir("json_missing") + "/none.json";
   msg = data_error([&] { JsonArrayStream s(nowhere, "frames"); });
@@ -200,8 +201,8 @@ TEST(JsonArrayStream, LargerThanReadBuffer) {
   std::string text = "{\"pad\": \"" + std::string(1000, 'p') + "\",\n\"frames\": [\n";
   const int n = 40000;
   for (int i = 0; i < n; ++i)
-    text += fmt::format("{{\"i\": {}, \"s\": \"{}\", \"v\": [{}, {}]}}{}\n", i, std::string(i % 50, 'a' + i % 26), i * 0.5,
-                        -i, i + 1 < n ? "," : "");
+    text += fmt::format("{{\"i\": {}, \"s\": \"{}\", \"v\": [{}, {}]}}{}\n", i,
+                        std::string(i % 50, 'a' + i % 26), i * 0.5, -i, i + 1 < n ? "," : "");
   text += "]}";
   ASSERT_GT(text.size(), 2u << 20);
   JsonArrayStream s(json_file("large.json", text), "frames");
@@ -215,10 +216,19 @@ TEST(JsonArrayStream, LargerThanReadBuffer) {
     std::string got_s;
     double got_half = -1;
     c.object([&](std::string_view k) {
-      if (k == "i") got_i = c.integer();
-      else if (k == "s") got_s = c.string_value();
-      else if (k == "v") c.array([&](std::size_t j) { if (j == 0) got_half = c.number(); else got_neg = c.integer(); });
-      else c.skip();
+      if (k == "i")
+        got_i = c.integer();
+      else if (k == "s")
+        got_s = c.string_value();
+      else if (k == "v")
+        c.array([&](std::size_t j) {
+          if (j == 0)
+            got_half = c.number();
+          else
+            got_neg = c.integer();
+        });
+      else
+        c.skip();
     });
     ASSERT_EQ(got_i, i);
     ASSERT_EQ(got_s, std::string(i % 50, 'a' + i % 26));
@@ -228,10 +238,75 @@ TEST(JsonArrayStream, LargerThanReadBuffer) {
   EXPECT_FALSE(s.next(e, line));
 }
 
+// Every character of a run of escapes, quotes, brackets and line breaks falls on the last byte of the
+// stream's first 1 MiB read in turn: inside an earlier key's value (kept in prefix_text), inside a
+// string of an object element, and inside a top-level string element.
+TEST(JsonArrayStream, EscapesAndStructureAtReadBufferBoundary) {
+  constexpr std::size_t kBuf = 1 << 20;
+  const std::string tricky = R"(a\"b\\c\\\"]}{[,\nd)";  // JSON text of a string body
+  const std::string decoded = "a\"b\\c\\\"]}{[,\nd";
+  for (int where = 0; where < 3; ++where) {
+    // The tricky text starts near the boundary; shift it across by varying the padding.
+    for (std::size_t shift = 0; shift < tricky.size() + 2; ++shift) {
+      SCOPED_TRACE(testing::Message() << "where " << where << " shift " << shift);
+      std::string head = "{\"pad\": \"";
+      std::string text;
+      auto pad_to = [&](std::size_t used_after) {  // padding so the tricky text starts at kBuf - shift
+        return std::string(kBuf - shift - head.size() - used_after, 'p');
+      };
+      if (where == 0) {
+        const std::string mid = "\",\n\"meta\": \"";
+        text = head + pad_to(mid.size()) + mid + tricky + "\",\n\"frames\": [{\"s\": \"x\"}]}";
+      } else if (where == 1) {
+        const std::string mid = "\",\n\"frames\": [\n{\"s\": \"";
+        text = head + pad_to(mid.size()) + mid + tricky + "\", \"n\": [1]},\n{\"s\": \"x\"}]}";
+      } else {
+        const std::string mid = "\",\n\"frames\": [\n\"";
+        text = head + pad_to(mid.size()) + mid + tricky + "\" ,\n{\"s\": \"x\"}]}";
+      }
+      ASSERT_EQ(text.find(tricky), kBuf - shift);
+      JsonArrayStream s(json_file("boundary.json", text), "frames");
+      if (where == 0) {
+        EXPECT_TRUE(contains(s.prefix_text(), tricky));
+      }
+      std::vector<std::string> els;
+      std::vector<std::size_t> lines;
+      std::string e;
+      std::size_t line = 0;
+      while (s.next(e, line)) {
+        els.push_back(trim(e));
+        lines.push_back(line);
+      }
+      const std::size_t first = where == 0 ? 1 : 2;
+      ASSERT_EQ(els.size(), first);
+      if (where == 1) {
+        JsonCursor c(els[0], "el");
+        std::string got;
+        c.object([&](std::string_view k) {
+          if (k == "s")
+            got = c.string_value();
+          else
+            c.skip();
+        });
+        EXPECT_EQ(got, decoded);
+        EXPECT_EQ(lines[0], 3u);
+      } else if (where == 2) {
+        JsonCursor c(els[0], "el");
+        EXPECT_EQ(c.string_value(), decoded);
+        EXPECT_EQ(lines[0], 3u);
+      }
+      EXPECT_EQ(els.back(), "{\"s\": \"x\"}");
+      EXPECT_EQ(lines.back(), where == 0 ? 3u : 4u);
+      if (::testing::Test::HasFailure()) return;
+    }
+  }
+}
+
 // ================================================================== JsonCursor
 
 TEST(JsonCursor, ObjectsArraysAndValues) {
-  JsonCursor c(" { \"a\" : 1 , \"b\":[1, 2.5 ,-3],\"c\":{\"d\":\"x\",\"e\":[]},\"f\":{} , \"g\": null}\n", "t");
+  JsonCursor c(" { \"a\" : 1 , \"b\":[1, 2.5 ,-3],\"c\":{\"d\":\"x\",\"e\":[]},\"f\":{} , \"g\": null}\n",
+               "t");
   std::map<std::string, std::string> seen;
   std::vector<double> b;
   c.object([&](std::string_view k) {
@@ -239,7 +314,10 @@ TEST(JsonCursor, ObjectsArraysAndValues) {
     if (k == "a") {
       EXPECT_EQ(c.integer(), 1);
     } else if (k == "b") {
-      c.array([&](std::size_t i) { EXPECT_EQ(i, b.size()); b.push_back(c.number()); });
+      c.array([&](std::size_t i) {
+        EXPECT_EQ(i, b.size());
+        b.push_back(c.number());
+      });
     } else if (k == "c") {
       c.object([&](std::string_view k2) {
         if (k2 == "d") {
@@ -311,7 +389,8 @@ TEST(JsonCursor, Integers) {
     EXPECT_EQ(c.integer(), k.want);
     EXPECT_TRUE(c.at_end());
   }
-  for (const char* bad : {"1.5", "-0.25e1", "abc", "", "-", "9223372036854775808", "\"1\"", "true", "1.0e-1"}) {
+  for (const char* bad :
+       {"1.5", "-0.25e1", "abc", "", "-", "9223372036854775808", "\"1\"", "true", "1.0e-1"}) {
     SCOPED_TRACE(bad);
     JsonCursor c(bad, "int");
     std::string msg = data_error([&] { c.integer(); });
@@ -325,7 +404,7 @@ TEST(JsonCursor, Integers) {
   EXPECT_EQ(n, -4);
 }
 
-// BUG: JsonCursor::integer() accepts an integral value written as a float and converts it with
+// Regression (was a bug, now fixed): JsonCursor::integer() accepts an integral value written as a float and converts it with
 // static_cast<std::int64_t>(d) without a range check (json_stream.cpp, integer(): `return
 // static_cast<std::int64_t>(d)`). "1e19" and "-1e30" are integral but outside int64: the cast is
 // undefined behaviour (on x86-64 it yields INT64_MIN) where the plain-digit overflow
@@ -353,7 +432,10 @@ TEST(JsonCursor, StringsWithEscapes) {
   // Keys are returned raw (no unescaping) but the escaped quote does not end them.
   JsonCursor k(R"({"a\"b": 1, "c\\": 2})", "k");
   std::vector<std::string> keys;
-  k.object([&](std::string_view key) { keys.emplace_back(key); k.skip(); });
+  k.object([&](std::string_view key) {
+    keys.emplace_back(key);
+    k.skip();
+  });
   EXPECT_EQ(keys, (std::vector<std::string>{R"(a\"b)", R"(c\\)"}));
 }
 
@@ -368,8 +450,10 @@ TEST(JsonCursor, SkipOverNestedValues) {
   std::int64_t keep = 0;
   c.object([&](std::string_view k) {
     keys.emplace_back(k);
-    if (k == "keep") keep = c.integer();
-    else c.skip();
+    if (k == "keep")
+      keep = c.integer();
+    else
+      c.skip();
   });
   EXPECT_EQ(keys.size(), 8u);
   EXPECT_EQ(keep, 7);
@@ -380,9 +464,15 @@ TEST(JsonCursor, NullTrueFalse) {
   JsonCursor c("[null, 1, true, false, null]", "lit");
   std::vector<int> kinds;
   c.array([&](std::size_t) {
-    if (c.is_null()) kinds.push_back(0);
-    else if (c.peek() == 't' || c.peek() == 'f') { kinds.push_back(c.peek() == 't' ? 1 : 2); c.skip(); }
-    else { kinds.push_back(3); c.number(); }
+    if (c.is_null())
+      kinds.push_back(0);
+    else if (c.peek() == 't' || c.peek() == 'f') {
+      kinds.push_back(c.peek() == 't' ? 1 : 2);
+      c.skip();
+    } else {
+      kinds.push_back(3);
+      c.number();
+    }
   });
   EXPECT_EQ(kinds, (std::vector<int>{0, 3, 1, 2, 0}));
   JsonCursor n("  1", "n");
@@ -409,7 +499,10 @@ TEST(JsonCursor, ConsumeExpectPeekAtEnd) {
 
 // Malformed text gives a DataError naming the place, never a crash or a silent default.
 TEST(JsonCursor, MalformedTextIsDataError) {
-  auto parse_all = [](JsonCursor& c) { c.skip(); if (!c.at_end()) c.fail("trailing text"); };
+  auto parse_all = [](JsonCursor& c) {
+    c.skip();
+    if (!c.at_end()) c.fail("trailing text");
+  };
   for (const char* bad : {"",
                           "{",
                           "[",

@@ -33,7 +33,9 @@ std::string numpy_header(const std::string& dict) {
 }
 
 template <class T>
-std::string raw(const std::vector<T>& v) { return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T)); }
+std::string raw(const std::vector<T>& v) {
+  return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
 
 std::vector<std::string> files_in(const std::string& dir) {
   std::vector<std::string> out;
@@ -98,7 +100,8 @@ TEST(Npy, EncodeOneDimensionalShapeHasTrailingComma) {
             numpy_header("{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }") + raw(d));
   // numpy's 0-d array: shape "()".
   const double s = 7;
-  EXPECT_EQ(encode_npy_f64({}, &s), numpy_header("{'descr': '<f8', 'fortran_order': False, 'shape': (), }") + raw(std::vector<double>{7}));
+  EXPECT_EQ(encode_npy_f64({}, &s), numpy_header("{'descr': '<f8', 'fortran_order': False, 'shape': (), }") +
+                                        raw(std::vector<double>{7}));
 }
 
 // Whatever the shape, the header (magic through '\n') is a multiple of 64 bytes and padded with spaces.
@@ -131,8 +134,12 @@ TEST(Npy, HeaderLengthIsMultipleOf64) {
 TEST(Npy, RoundTripF32) {
   const std::string dir = test::temp_dir("npy_f32");
   const float inf = std::numeric_limits<float>::infinity();
-  std::vector<float> v = {0.0f, -0.0f, 1.5f, -2.25f, 3.4028235e38f, 1.17549435e-38f, 1e-45f, inf, -inf,
-                          std::numeric_limits<float>::quiet_NaN(), 0.1f, 12345.678f};
+  std::vector<float> v = {0.0f,          -0.0f,
+                          1.5f,          -2.25f,
+                          3.4028235e38f, 1.17549435e-38f,
+                          1e-45f,        inf,
+                          -inf,          std::numeric_limits<float>::quiet_NaN(),
+                          0.1f,          12345.678f};
   const std::string path = dir + "/a.npy";
   write_npy_f32(path, {3, 4}, v.data());
   NpyArray a = read_npy(path);
@@ -140,8 +147,10 @@ TEST(Npy, RoundTripF32) {
   EXPECT_EQ(a.shape, (std::vector<std::size_t>{3, 4}));
   ASSERT_EQ(a.data.size(), v.size());
   for (std::size_t i = 0; i < v.size(); ++i) {
-    if (std::isnan(v[i])) EXPECT_TRUE(std::isnan(a.data[i])) << i;
-    else EXPECT_EQ(a.data[i], static_cast<double>(v[i])) << i;  // widened exactly
+    if (std::isnan(v[i]))
+      EXPECT_TRUE(std::isnan(a.data[i])) << i;
+    else
+      EXPECT_EQ(a.data[i], static_cast<double>(v[i])) << i;  // widened exactly
   }
   EXPECT_TRUE(std::signbit(a.data[1]));
   EXPECT_EQ(test::read_text(path), encode_npy_f32({3, 4}, v.data()));
@@ -191,7 +200,8 @@ TEST(Npy, ReadsBundledHumanMl3dFiles) {
     ASSERT_EQ(a.data.size(), a.size());
     for (double x : a.data) ASSERT_TRUE(std::isfinite(x));
     std::vector<float> f(a.data.begin(), a.data.end());
-    EXPECT_EQ(encode_npy_f32(a.shape, f.data()), test::read_text(c.path)) << "re-encoding differs from numpy's file";
+    EXPECT_EQ(encode_npy_f32(a.shape, f.data()), test::read_text(c.path))
+        << "re-encoding differs from numpy's file";
   }
   // Plausible content: joint 0 (pelvis) of a HumanML3D motion sits about 0.8-1.1 m above the floor.
   NpyArray a = read_npy(joints);
@@ -213,7 +223,8 @@ TEST(Npy, MalformedFilesAreDataErrors) {
       {"text file", "t,x,y\n1,2,3\n", "magic"},
       {"magic only", good.substr(0, 8), ""},
       {"header cut", good.substr(0, 70), "truncated header"},
-      {"header length beyond file", good.substr(0, 8) + std::string("\xff\xff", 2) + good.substr(10), "truncated header"},
+      {"header length beyond file", good.substr(0, 8) + std::string("\xff\xff", 2) + good.substr(10),
+       "truncated header"},
       {"data cut", good.substr(0, good.size() - 1), "truncated"},
       {"no data", good.substr(0, 128), "truncated"},
       {"extra data", good + std::string(4, '\0'), "padded"},
@@ -221,13 +232,19 @@ TEST(Npy, MalformedFilesAreDataErrors) {
       {"big-endian", npy_with_dict("{'descr': '>f4', 'fortran_order': False, 'shape': (2, 3), }", 6), ">f4"},
       {"float16", npy_with_dict("{'descr': '<f2', 'fortran_order': False, 'shape': (2, 3), }", 6), "<f2"},
       {"fortran", npy_with_dict("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }", 6), "Fortran"},
-      {"fortran last", npy_with_dict("{'descr': '<f4', 'shape': (2, 3), 'fortran_order': True}", 6), "Fortran"},
-      {"shape word", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2, x), }", 6), "shape"},
-      {"shape negative", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (-2, 3), }", 6), "shape"},
-      {"shape float", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2.5, 3), }", 6), "shape"},
-      {"shape list", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': [2, 3], }", 6), "shape"},
+      {"fortran last", npy_with_dict("{'descr': '<f4', 'shape': (2, 3), 'fortran_order': True}", 6),
+       "Fortran"},
+      {"shape word", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2, x), }", 6),
+       "shape"},
+      {"shape negative", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (-2, 3), }", 6),
+       "shape"},
+      {"shape float", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2.5, 3), }", 6),
+       "shape"},
+      {"shape list", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': [2, 3], }", 6),
+       "shape"},
       {"shape unclosed", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3, }", 6), ""},
-      {"shape huge", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296), }", 6),
+      {"shape huge",
+       npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296), }", 6),
        "too large"},
       {"no shape", npy_with_dict("{'descr': '<f4', 'fortran_order': False, }", 1), "shape"},
       {"no descr", npy_with_dict("{'fortran_order': False, 'shape': (2, 3), }", 6), "descr"},
@@ -257,7 +274,8 @@ TEST(Npy, MalformedFilesAreDataErrors) {
 
 // Header variants numpy also writes or accepts: other key order, a v2.0 header (u32 length).
 TEST(Npy, AcceptedHeaderVariants) {
-  NpyArray a = decode_npy(npy_with_dict("{'shape': (3, 2), 'fortran_order': False, 'descr': '<f4'}", 6), "order.npy");
+  NpyArray a =
+      decode_npy(npy_with_dict("{'shape': (3, 2), 'fortran_order': False, 'descr': '<f4'}", 6), "order.npy");
   EXPECT_EQ(a.shape, (std::vector<std::size_t>{3, 2}));
   EXPECT_EQ(a.data, (std::vector<double>{1, 2, 3, 4, 5, 6}));
 
@@ -292,7 +310,8 @@ TEST(Npy, WritesAreAtomicNoTempFilesLeft) {
   EXPECT_EQ(a.data, (std::vector<double>{9, 8}));
   EXPECT_EQ(files_in(dir), (std::vector<std::string>{"joints.npy", "mean.npy"}));
 
-  // A write into a missing folder fails and creates nothing; a write over a folder fails and removes its temp.
+  // A write into a missing folder fails and creates nothing; a write over a folder fails and removes its
+  // temp.
   EXPECT_ANY_THROW(write_npy_f32(dir + "/no/such/dir/x.npy", {2}, small.data()));
   fs::create_directories(dir + "/occupied.npy/inside");
   EXPECT_ANY_THROW(write_npy_f32(dir + "/occupied.npy", {2}, small.data()));

@@ -1,0 +1,121 @@
+// primereach demo — the main job, as far as the landed work reaches: generate recordings, curate
+// them and, when the data path is there, the bundled real samples and mocap; print Table 1.
+#include <chrono>
+#include <filesystem>
+#include <fmt/format.h>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "app/blas_check.hpp"
+#include "app/cli.hpp"
+#include "app/curation_graph.hpp"
+#include "graphs/runner.hpp"
+#include "nodes/sim/scenario.hpp"
+
+namespace fs = std::filesystem;
+
+namespace pr::cli {
+namespace {
+
+struct Job {
+  std::string name, format;
+  std::vector<std::string> paths;
+  std::string gaze_out;
+};
+
+std::string cell(const nlohmann::json& m) {
+  if (m["n"].get<int>() == 0) return "--";
+  return fmt::format("{:.2f} ± {:.2f}", m["mean"].get<double>(), m["std"].get<double>());
+}
+
+}  // namespace
+
+void add_demo(CLI::App& app, int& rc) {
+  auto* cmd = app.add_subcommand("demo", "the main job: generate and curate recordings (and the bundled data), print Table 1");
+  struct Opts {
+    std::string out = "runs/demo";
+    std::string data = default_data_dir();
+    int recordings = 3, objects = 12, threads = 0;
+    double minutes = 4;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--out", o->out, "output folder")->capture_default_str();
+  cmd->add_option("--data", o->data, "data path (real samples and mocap, used when present)")->capture_default_str();
+  cmd->add_option("--recordings", o->recordings, "generated recordings")->capture_default_str();
+  cmd->add_option("--minutes", o->minutes, "length of each generated recording")->capture_default_str();
+  cmd->add_option("--objects", o->objects, "objects per generated recording")->capture_default_str();
+  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  cmd->callback([o, &rc] {
+    auto t0 = std::chrono::steady_clock::now();
+    warn_if_blas_slow();
+    fs::create_directories(o->out);
+    std::vector<Job> jobs;
+    // 1. Recordings the project generates itself (ADT format, known ground truth).
+    Job gen{"generated", "adt", {}, ""};
+    for (int i = 0; i < o->recordings; ++i) {
+      sim::ScenarioOptions s;
+      s.out_dir = fmt::format("{}/recordings/scene-{}", o->out, i + 1);
+      s.duration_s = o->minutes * 60;
+      s.objects = o->objects;
+      s.seed = static_cast<std::uint64_t>(i + 1);
+      auto sum = sim::write_scenario(s);
+      spdlog::info("demo: generated {} ({} events, {} gaze samples)", s.out_dir, sum.events.size(), sum.gaze_samples);
+      gen.paths.push_back(s.out_dir);
+    }
+    jobs.push_back(gen);
+    // 2. The bundled real data, when it is there.
+    const std::string d = o->data;
+    if (fs::exists(d + "/README.md")) {
+      jobs.push_back({"adt", "adt", {d + "/aria/adt_test"}, o->out + "/gaze/adt_test.csv"});
+      jobs.push_back({"hot3d", "hot3d", {d + "/hot3d/P0003_c701bd11"}, o->out + "/gaze/hot3d_P0003.csv"});
+      jobs.push_back({"mps", "mps", {d + "/aria/mps_sample"}, o->out + "/gaze/mps_sample.csv"});
+      jobs.push_back({"hdepic", "hdepic", {d + "/hd-epic"}, ""});
+      jobs.push_back({"mocap", "bvh", {d + "/mocap/bandai/dataset-1/data", d + "/mocap/cmu"}, ""});
+    } else {
+      spdlog::warn("demo: no data at {} — curating generated recordings only", d);
+    }
+    std::string table =
+        "| Dataset | #P&R seq. | train/test | Sequence duration (s) | Prime gap (s) | Body movement (m) | Hand movement (m) | "
+        "no motion | discarded | errors |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    int failures = 0;
+    for (const auto& j : jobs) {
+      CurateOptions c;
+      c.format = j.format;
+      c.paths = j.paths;
+      c.out = o->out + "/datasets/" + j.name;
+      c.gaze_out = j.gaze_out;
+      spdlog::info("demo: curating {} ({} input{})", j.name, j.paths.size(), j.paths.size() == 1 ? "" : "s");
+      RunOptions opt;
+      opt.threads = o->threads;
+      opt.progress_interval_s = 2;
+      try {
+        GraphSpec g = curation_graph(c);
+        for (auto& n : g.nodes)
+          if (n.type == "dataset_writer") n.params.set("print", "false");
+        RunStats s = run_graph(g, opt);
+        auto stats = nlohmann::json::parse(std::ifstream(c.out + "/stats.json"));
+        for (const auto& [ds, m] : stats["datasets"].items()) {
+          if (ds == "all") continue;
+          table += fmt::format("| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} |\n", ds, m["sequences"].get<int>(),
+                               m["train"].get<int>(), m["test"].get<int>(), cell(m["duration_s"]), cell(m["prime_gap_s"]),
+                               cell(m["body_movement_m"]), cell(m["hand_movement_m"]), m["no_motion"].get<int>(),
+                               m["discarded"].get<int>(), s.errors);
+        }
+        if (stats["datasets"].size() <= 1)  // nothing curated: still show the row
+          table += fmt::format("| {} | 0 | 0/0 | -- | -- | -- | -- | 0 | {} | {} |\n", j.name, s.discarded, s.errors);
+      } catch (const std::exception& e) {
+        spdlog::error("demo: {}: {}", j.name, e.what());
+        ++failures;
+      }
+    }
+    std::cout << "\nPrime & Reach sequences curated (mean ± std; paper Table 1 columns)\n\n" << table;
+    std::ofstream(o->out + "/table1.md") << table;
+    std::cout << fmt::format("\ndatasets under {}/datasets, the table in {}/table1.md ({:.1f} s)\n", o->out, o->out,
+                             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    rc = failures ? kSoftware : kOk;
+  });
+}
+
+}  // namespace pr::cli
