@@ -1,6 +1,7 @@
 // primereach curate | run | nodes
 #include <filesystem>
 #include <fmt/format.h>
+#include <algorithm>
 #include <iostream>
 #include <spdlog/spdlog.h>
 
@@ -18,6 +19,14 @@ std::string default_data_dir() {
 }
 
 int report_run(const RunStats& s) {
+  if (!s.profile.empty()) {
+    std::vector<std::pair<double, std::string>> rows;
+    for (const auto& [k, v] : s.profile) rows.push_back({v, k});
+    std::sort(rows.rbegin(), rows.rend());
+    std::string table = fmt::format("profile (seconds of work per stage; run took {:.2f} s):\n", s.seconds);
+    for (const auto& [v, k] : rows) table += fmt::format("  {:>8.3f}  {}\n", v, k);
+    std::cerr << table;
+  }
   std::string read;
   for (const auto& [k, v] : s.samples) read += fmt::format(" {}={}", k, v);
   spdlog::info("run: {} recordings in {:.2f} s; read:{}", s.recordings, s.seconds, read);
@@ -90,9 +99,16 @@ void add_run(CLI::App& app, int& rc) {
   cmd->add_option("graph", *line, "the graph line")->required();
   cmd->add_option("--threads", *threads, "worker threads (0 = all cores)");
   cmd->add_flag("--sequential", *sequential, "run on one thread without the flow graph");
-  cmd->callback([line, threads, sequential, &rc] {
+  auto profile = std::make_shared<bool>(false);
+  auto in_flight = std::make_shared<std::size_t>(RunOptions{}.in_flight_per_file);
+  cmd->add_flag("--profile", *profile, "print the seconds of work spent in each stage");
+  cmd->add_option("--in-flight", *in_flight, "chunks or batches of one file alive in the graph at once")
+      ->capture_default_str();
+  cmd->callback([line, threads, sequential, profile, in_flight, &rc] {
     try {
       RunOptions opt;
+      opt.profile = *profile;
+      opt.in_flight_per_file = *in_flight;
       opt.threads = *threads;
       opt.sequential = *sequential;
       opt.progress_interval_s = 2.0;

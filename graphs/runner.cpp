@@ -141,6 +141,28 @@ using Ports = std::tuple<Envelope>;
 using MFNode = flow::multifunction_node<Envelope, Ports>;
 using MergeNode = flow::multifunction_node<SourceItem, Ports>;
 
+/// Accumulated seconds of work per stage (thread-safe: parse stages run concurrently).
+struct Profile {
+  bool on = false;
+  std::mutex m;
+  std::map<std::string, double> seconds;
+  void add(const std::string& stage, double s) {
+    std::lock_guard<std::mutex> lock(m);
+    seconds[stage] += s;
+  }
+};
+struct Stopwatch {
+  Profile* p;
+  const std::string* stage;
+  std::chrono::steady_clock::time_point t0;
+  Stopwatch(Profile* prof, const std::string* s) : p(prof->on ? prof : nullptr), stage(s) {
+    if (p) t0 = std::chrono::steady_clock::now();
+  }
+  ~Stopwatch() {
+    if (p) p->add(*stage, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+};
+
 /// Releases one unit of a file's limiter when the last envelope carrying it is destroyed.
 struct Throttle {
   Limiter* limiter = nullptr;
@@ -157,6 +179,8 @@ struct ThrottleToken : FlowToken {
 /// A Node inside a TBB body: the emitter stamps sequence numbers and puts to the output port.
 struct NodeRunner {
   std::unique_ptr<Node> node;
+  std::string stage;
+  Profile* profile = nullptr;
   MFNode::output_ports_type* ports = nullptr;
   StampingEmitter emitter{[this](Envelope e) { std::get<0>(*ports).try_put(std::move(e)); }};
 };
@@ -164,6 +188,8 @@ struct NodeRunner {
 /// Pulls one Source (a file of a recording, or a network link) from an input_node body.
 struct SourceRunner {
   std::unique_ptr<Source> source;
+  std::string stage;
+  Profile* profile = nullptr;
   std::size_t index = 0;
   std::shared_ptr<Throttle> throttle;
   bool ended = false;
@@ -176,6 +202,7 @@ struct SourceRunner {
       fc.stop();
       return item;
     }
+    Stopwatch w(profile, &stage);
     try {
       if (source->next(item.env)) {
         ++counters->envelopes;
@@ -220,6 +247,8 @@ struct ChunkToken : FlowToken {
 
 struct ParallelRunner {
   ParallelSource* source = nullptr;
+  std::string read_stage, parse_stage, order_stage;
+  Profile* profile = nullptr;
   std::unique_ptr<Source> owner;
   std::size_t merge_index = 0;
   std::size_t next_index = 0;
@@ -234,6 +263,7 @@ struct ParallelRunner {
 };
 
 struct Built {
+  Profile profile;
   flow::graph g;
   std::vector<std::unique_ptr<ParallelRunner>> parallel;
   std::vector<std::unique_ptr<flow::input_node<SourceItem>>> inputs;
@@ -258,8 +288,10 @@ struct Built {
 };
 
 std::unique_ptr<MFNode> wrap(flow::graph& g, NodeRunner* r) {
+  r->stage = "node " + r->node->type();
   return std::make_unique<MFNode>(g, flow::serial, [r](const Envelope& e, MFNode::output_ports_type& ports) {
     r->ports = &ports;
+    Stopwatch w(r->profile, &r->stage);
     process_safely(*r->node, e, r->emitter);
   });
 }
@@ -269,6 +301,8 @@ SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   runner->source = std::move(src);
   runner->index = index;
   runner->counters = &b.counters;
+  runner->profile = &b.profile;
+  runner->stage = "read " + runner->source->name();
   runner->throttle = std::make_shared<Throttle>();
   b.limiters.push_back(std::make_unique<Limiter>(b.g, in_flight));
   runner->throttle->limiter = b.limiters.back().get();
@@ -288,6 +322,10 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->owner = std::move(src);
   r->merge_index = index;
   r->counters = &b.counters;
+  r->profile = &b.profile;
+  r->read_stage = "read " + r->source->name();
+  r->parse_stage = "parse " + r->source->name() + " (parallel)";
+  r->order_stage = "order " + r->source->name();
   r->throttle = std::make_shared<ChunkThrottle>();
   ParallelRunner* p = r.get();
   r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p](tbb::flow_control& fc) {
@@ -300,6 +338,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
     item.raw = std::make_shared<RawChunk>();
     item.raw->index = item.index;
     bool more = false;
+    Stopwatch w(p->profile, &p->read_stage);
     try {
       more = p->source->read_chunk(*item.raw);
     } catch (const std::exception& ex) {
@@ -317,6 +356,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->throttle->limiter = r->limiter.get();
   r->parse = std::make_unique<flow::function_node<ChunkItem, ChunkItem>>(b.g, flow::unlimited, [p](ChunkItem item) {
     if (item.raw) {
+      Stopwatch w(p->profile, &p->parse_stage);
       try {
         item.parsed = p->source->parse_chunk(*item.raw);
       } catch (const std::exception& ex) {
@@ -330,7 +370,10 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->order = std::make_unique<flow::multifunction_node<ChunkItem, std::tuple<SourceItem>>>(
       b.g, flow::serial, [p](const ChunkItem& item, auto& ports) {
         std::vector<Envelope> out;
-        p->source->order_chunk(item.parsed.get(), item.last, out);
+        {
+          Stopwatch w(p->profile, &p->order_stage);
+          p->source->order_chunk(item.parsed.get(), item.last, out);
+        }
         for (auto& e : out) {
           ++p->counters->envelopes;
           p->counters->read_by_type[Counters::slot(e.type())] += sample_count(e);
@@ -433,12 +476,14 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   if (opt.threads > 0) gc.emplace(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(opt.threads));
 
   auto b = std::make_unique<Built>();
+  b->profile.on = opt.profile;
   auto t0 = std::chrono::steady_clock::now();
 
   // Shared tail, ending in the tally.
   for (std::size_t i = split; i < probe.size(); ++i) {
     auto r = std::make_unique<NodeRunner>();
     r->node = std::move(probe[i]);
+    r->profile = &b->profile;
     b->shared_nodes.push_back(wrap(b->g, r.get()));
     b->shared.push_back(std::move(r));
   }
@@ -462,6 +507,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     for (std::size_t i = 0; i < split; ++i) {
       auto r = std::make_unique<NodeRunner>();
       r->node = use_probe ? std::move(probe[i]) : reg.make(spec.nodes[i + 1].type, spec.nodes[i + 1].params);
+      r->profile = &b->profile;
       nodes.push_back(wrap(b->g, r.get()));
       runners.push_back(std::move(r));
     }
@@ -540,6 +586,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   }
   double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   RunStats stats = stats_of(b->counters, b->streams, secs);
+  stats.profile = b->profile.seconds;
   return stats;
 }
 

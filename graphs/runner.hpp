@@ -27,6 +27,7 @@ struct RunOptions {
   std::size_t in_flight_per_file = 16;
   double progress_interval_s = 0; // > 0: progress on stderr (a bar on a terminal, else log lines)
   bool sequential = false;        // run on the calling thread without TBB (the "bare" runner)
+  bool profile = false;           // time spent in each node and file stage (RunStats::profile)
 };
 
 struct RunStats {
@@ -38,6 +39,10 @@ struct RunStats {
   std::int64_t fatal_errors = 0;
   std::int64_t sequences = 0, discarded = 0;
   double seconds = 0;
+  /// With RunOptions::profile: seconds of work per stage ("node prime_detector", "read objects",
+  /// "parse objects", ...), summed over streams. A stage's total bounds the run's speed when it
+  /// is serial.
+  std::map<std::string, double> profile;
 };
 
 /// Builds and runs the graph to completion. Throws ConfigError for an invalid graph (naming the

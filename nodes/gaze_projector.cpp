@@ -34,16 +34,15 @@ GazeProjector::Outcome GazeProjector::pose_at(const State& s, TimeNs t, bool at_
     return Outcome::kDropAfter;
   }
   // Bracketing rows a.t ≤ t ≤ b.t.
-  auto it = std::lower_bound(s.poses.begin(), s.poses.end(), t,
-                             [](const PoseSample& p, TimeNs v) { return p.t < v; });
-  if (it == s.poses.end()) return Outcome::kDropGap;
-  if (it->t == t) {
-    out = it->world_T_device;
+  const std::size_t i = s.poses.lower_bound(t, [](const PoseSample& p, TimeNs v) { return p.t < v; });
+  if (i >= s.poses.size()) return Outcome::kDropGap;
+  if (s.poses[i].t == t) {
+    out = s.poses[i].world_T_device;
     return Outcome::kResolved;
   }
-  if (it == s.poses.begin()) return Outcome::kDropGap;  // older than the kept history
-  const PoseSample& b = *it;
-  const PoseSample& a = *(it - 1);
+  if (i == 0) return Outcome::kDropGap;  // older than the kept history
+  const PoseSample& b = s.poses[i];
+  const PoseSample& a = s.poses[i - 1];
   if (b.t - a.t > max_gap_) return Outcome::kDropGap;
   out = interpolate(a.world_T_device, b.world_T_device, weight(a.t, b.t, t));
   return Outcome::kResolved;
@@ -74,7 +73,7 @@ void GazeProjector::project(const State&, const HandSample& h, const Pose& world
 }
 
 template <class Sample>
-void GazeProjector::drain(State& s, std::deque<Sample>& wait, bool at_end) {
+void GazeProjector::drain(State& s, RingBuffer<Sample>& wait, bool at_end) {
   const int kind = std::is_same_v<Sample, GazeSample> ? 0 : 1;
   while (!wait.empty()) {
     Pose pose;

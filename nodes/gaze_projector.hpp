@@ -17,6 +17,8 @@
 //   gaze_projector.{gaze,hand}_dropped_{before_trajectory, after_trajectory, in_gap, waiting_too_long}
 // Example: mps_reader path=rec ! gaze_projector ! gaze_csv_writer file=rays.csv
 #include <deque>
+
+#include "nodes/algo/ring_buffer.hpp"
 #include <unordered_map>
 
 #include "nodes/node.hpp"
@@ -33,11 +35,11 @@ class GazeProjector : public Node {
   enum class Outcome { kResolved, kWait, kDropBefore, kDropAfter, kDropGap };
   struct State {
     Pose device_T_gaze;
-    std::deque<PoseSample> poses;    // recent trajectory rows (pose_history_s)
+    RingBuffer<PoseSample> poses;    // recent trajectory rows (pose_history_s)
     TimeNs first_pose = kNoTime;     // first trajectory time ever seen
     TimeNs period = 0;               // trajectory period (first interval seen)
-    std::deque<GazeSample> gaze_wait;  // samples after the latest pose
-    std::deque<HandSample> hand_wait;
+    RingBuffer<GazeSample> gaze_wait;  // samples after the latest pose
+    RingBuffer<HandSample> hand_wait;
     std::int64_t rays = 0, hands = 0;
     // Drops by reason, for gaze [0] and hand [1] samples.
     std::int64_t dropped_before[2] = {}, dropped_after[2] = {}, dropped_gap[2] = {}, dropped_overflow[2] = {};
@@ -45,7 +47,7 @@ class GazeProjector : public Node {
 
   Outcome pose_at(const State& s, TimeNs t, bool at_end, Pose& out) const;
   template <class Sample>
-  void drain(State& s, std::deque<Sample>& wait, bool at_end);
+  void drain(State& s, RingBuffer<Sample>& wait, bool at_end);
   void count(State& s, Outcome o, int kind);
   void project(const State& s, const GazeSample& g, const Pose& world_T_device);
   void project(const State& s, const HandSample& h, const Pose& world_T_device);

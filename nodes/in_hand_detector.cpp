@@ -39,14 +39,13 @@ int InHandDetector::near_at(const State& s, const Track& tr, const Frame& f) con
   if (!s.hands_possible) return 0;
   if (s.hand_watermark == kNoTime || s.hand_watermark < f.t) return -1;
   // The hand sample nearest in time (within 0.1 s) stands for the hand at this frame.
-  auto it = std::lower_bound(s.hands.begin(), s.hands.end(), f.t,
-                             [](const HandPoints& h, TimeNs t) { return h.t < t; });
+  const std::size_t i = s.hands.lower_bound(f.t, [](const HandPoints& h, TimeNs t) { return h.t < t; });
   const HandPoints* best = nullptr;
   TimeNs best_dt = 100'000'000;
-  for (auto c : {it, it == s.hands.begin() ? it : it - 1}) {
-    if (c == s.hands.end()) continue;
-    TimeNs dt = std::llabs(c->t - f.t);
-    if (dt <= best_dt) { best = &*c; best_dt = dt; }
+  for (std::size_t c : {i, i == 0 ? i : i - 1}) {
+    if (c >= s.hands.size()) continue;
+    TimeNs dt = std::llabs(s.hands[c].t - f.t);
+    if (dt <= best_dt) { best = &s.hands[c]; best_dt = dt; }
   }
   if (!best) return 0;
   const bool use_box = box_distance_ && tr.info.has_box;
@@ -213,9 +212,12 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
           if (o.t <= prev.t) continue;
           double dt = ns_to_s(o.t - prev.t);
           f.speed = (f.pose.t - prev.pose.t).norm() / dt;
-          f.ang_speed = f.pose.q.angularDistance(prev.pose.q) / dt;
+          // Rotation angle between the poses: 2·asin(|vec(q_prev⁻¹ q)|), no acos per frame.
+          const double s = (prev.pose.q.conjugate() * f.pose.q).vec().norm();
+          f.ang_speed = (s < 1e-12 ? 0.0 : 2 * std::asin(std::min(1.0, s))) / dt;
         }
         tr.frames.push_back(f);
+        if (tr.frames.size() > s.max_frames_held) s.max_frames_held = tr.frames.size();
         s.object_watermark = std::max(s.object_watermark == kNoTime ? o.t : s.object_watermark, o.t);
       }
       advance(sid, s, false, out);
@@ -251,6 +253,8 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
         eos.counters["in_hand_detector.picks"] += it->second.picks;
         eos.counters["in_hand_detector.puts"] += it->second.puts;
         eos.counters["in_hand_detector.objects"] += static_cast<std::int64_t>(it->second.tracks.size());
+        eos.counters["in_hand_detector.max_frames_held"] =
+            std::max(eos.counters["in_hand_detector.max_frames_held"], static_cast<std::int64_t>(it->second.max_frames_held));
         streams_.erase(it);
       }
       out.emit(sid, in.header.t_capture, std::move(eos));

@@ -17,8 +17,10 @@
 // Parameters: hand_threshold_m = 0.15, distance = center|box, speed_threshold = 0.05,
 //             angular_threshold = 0.3, search_s = 1, hands = auto|body|hands,
 //             max_hand_lag_s = 30 (object frames wait this long for hand data, then count as "no hand")
-// Counters on EndOfStream: in_hand_detector.{picks, puts, objects}
+// Counters on EndOfStream: in_hand_detector.{picks, puts, objects, max_frames_held}
 #include <deque>
+
+#include "nodes/algo/ring_buffer.hpp"
 #include <map>
 #include <unordered_map>
 #include <vector>
@@ -48,7 +50,7 @@ class InHandDetector : public Node {
   };
   struct Track {
     ObjectInfo info;
-    std::deque<Frame> frames;
+    RingBuffer<Frame> frames;
     std::size_t base = 0;     // absolute index of frames.front()
     std::size_t smoothed = 0; // absolute index of the next frame whose state is unknown
     std::size_t neared = 0;   // next frame whose near flag is unknown
@@ -65,11 +67,12 @@ class InHandDetector : public Node {
     bool use_body = true;
     std::map<std::uint64_t, ObjectInfo> infos;
     std::map<std::uint64_t, Track> tracks;  // ordered: deterministic output
-    std::deque<HandPoints> hands;
+    RingBuffer<HandPoints> hands;
     TimeNs hand_watermark = kNoTime;
     TimeNs object_watermark = kNoTime;  // newest object sample seen
     bool hands_possible = true;
     std::int64_t picks = 0, puts = 0;
+    std::size_t max_frames_held = 0;  // memory bound check: frames kept for one object
   };
 
   void add_hands(State& s, HandPoints h);

@@ -28,17 +28,17 @@ void PrimeDetector::answer(StreamId sid, State& s, const Event& e, Emitter& out)
   const TimeNs start = e.window_start != kNoTime ? std::max(e.window_start, e.t_event - window_) : e.t_event - window_;
   if (s.pruned_before != kNoTime && start < s.pruned_before)
     return discard(sid, s, e, "window no longer in history", out);
-  auto first = std::lower_bound(s.rays.begin(), s.rays.end(), start,
-                                [](const GazeRay& r, TimeNs t) { return r.t < t; });
   bool any = false;
-  for (auto it = first; it != s.rays.end() && it->t <= e.t_event; ++it) {
+  for (std::size_t i = s.rays.lower_bound(start, [](const GazeRay& r, TimeNs t) { return r.t < t; });
+       i < s.rays.size() && s.rays[i].t <= e.t_event; ++i) {
+    const GazeRay& ray = s.rays[i];
     any = true;
-    IntersectResult r = intersect(it->origin, it->dir, e.target, near_miss_m_);
+    IntersectResult r = intersect(ray.origin, ray.dir, e.target, near_miss_m_);
     if (r.primed()) {
       ++s.primed;
       if (r.hit) ++s.hits;
       else ++s.near_misses;
-      out.emit(sid, e.t_event, Prime{e, it->t, r.hit ? "hit" : "near_miss", r.hit ? 0.0 : r.delta});
+      out.emit(sid, e.t_event, Prime{e, ray.t, r.hit ? "hit" : "near_miss", r.hit ? 0.0 : r.delta});
       return;
     }
   }

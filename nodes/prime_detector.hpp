@@ -15,6 +15,8 @@
 // Counters on EndOfStream: prime_detector.{events, primed, hits, near_misses}
 // Example: ... ! in_hand_detector ! prime_detector window_s=10 ! sequence_cutter ! ...
 #include <deque>
+
+#include "nodes/algo/ring_buffer.hpp"
 #include <unordered_map>
 #include <vector>
 
@@ -31,7 +33,7 @@ class PrimeDetector : public Node {
  private:
   struct State {
     bool has_gaze = true;
-    std::deque<GazeRay> rays;
+    RingBuffer<GazeRay> rays;
     TimeNs newest = kNoTime;         // newest ray time: every ray ≤ this has arrived
     std::vector<Event> waiting;      // events whose t_e is beyond the rays seen so far
     TimeNs pruned_before = kNoTime;  // rays older than this are gone

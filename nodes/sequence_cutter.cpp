@@ -54,13 +54,13 @@ bool SequenceCutter::ready(const State& s, const Prime& p) const {
 // Linear interpolation of the body at time t; false outside the samples or across a gap.
 bool SequenceCutter::sample(const State& s, TimeNs t, BodyPose& out) const {
   if (s.body.empty() || t < s.body.front().t || t > s.body.back().t) return false;
-  auto it = std::lower_bound(s.body.begin(), s.body.end(), t, [](const BodySample& b, TimeNs v) { return b.t < v; });
-  if (it->t == t) {
-    out = it->joints;
+  const std::size_t i = s.body.lower_bound(t, [](const BodySample& b, TimeNs v) { return b.t < v; });
+  if (s.body[i].t == t) {
+    out = s.body[i].joints;
     return true;
   }
-  const BodySample& b = *it;
-  const BodySample& a = *(it - 1);
+  const BodySample& b = s.body[i];
+  const BodySample& a = s.body[i - 1];
   if (b.t - a.t > max_gap_) return false;
   double w = static_cast<double>(t - a.t) / static_cast<double>(b.t - a.t);
   for (int j = 0; j < kBodyJoints; ++j) out[j] = a.joints[j] + w * (b.joints[j] - a.joints[j]);

@@ -16,6 +16,8 @@
 // Parameters: fps = 20, lead_s = 2, min_movement_m = 0.2, max_gap_s = 0.25, keep_s = 20
 // Counters on EndOfStream: sequence_cutter.{sequences, no_motion}
 #include <deque>
+
+#include "nodes/algo/ring_buffer.hpp"
 #include <unordered_map>
 #include <vector>
 
@@ -40,7 +42,7 @@ class SequenceCutter : public Node {
  private:
   struct State {
     StreamInfo info;
-    std::deque<BodySample> body;
+    RingBuffer<BodySample> body;
     TimeNs first_body = kNoTime;
     std::vector<Prime> waiting;
     std::int64_t sequences = 0, no_motion = 0;

@@ -235,7 +235,7 @@ bool CsvReader::next() {
 CsvChunker::CsvChunker(std::string path, std::size_t chunk_bytes) : path_(std::move(path)), chunk_bytes_(chunk_bytes) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
-  header_ = read_csv_header(file_, path_, carry_, line_);
+  header_ = read_csv_header(file_, path_, carry_, header_lines_);
 }
 
 CsvChunker::~CsvChunker() {
@@ -248,46 +248,35 @@ int CsvChunker::require(std::string_view name) const {
   return c;
 }
 
-bool CsvChunker::next(std::string& text, std::size_t& first_line, bool& at_end) {
+bool CsvChunker::next(std::string& text, bool& at_end) {
   at_end = false;
-  while (!eof_ && carry_.size() < chunk_bytes_) {
-    std::size_t old = carry_.size();
-    carry_.resize(old + chunk_bytes_);
-    std::size_t n = std::fread(carry_.data() + old, 1, chunk_bytes_, file_);
-    carry_.resize(old + n);
-    if (n == 0) {
-      if (std::ferror(file_)) throw DataError(path_, fmt::format("read error ({})", std::strerror(errno)));
-      eof_ = true;
-    }
-  }
-  if (carry_.empty()) return false;
-  std::size_t cut = carry_.size();
-  if (!eof_) {
-    auto nl = carry_.rfind('\n');
-    cut = nl == std::string::npos ? carry_.size() : nl + 1;  // a line longer than a chunk stays whole
-    if (nl == std::string::npos) {
-      // Keep reading until the line ends.
-      while (!eof_) {
-        std::size_t old = carry_.size();
-        carry_.resize(old + chunk_bytes_);
-        std::size_t n = std::fread(carry_.data() + old, 1, chunk_bytes_, file_);
-        carry_.resize(old + n);
-        if (n == 0) eof_ = true;
-        auto p = carry_.find('\n', old);
-        if (p != std::string::npos) {
-          cut = p + 1;
-          break;
-        }
+  // Read straight into the chunk after the carried line start; the bytes after the chunk's last
+  // line end are carried to the next chunk (a short copy).
+  text = std::move(carry_);
+  carry_.clear();
+  for (;;) {
+    const std::size_t old = text.size();
+    if (!eof_) {
+      text.resize(old + chunk_bytes_);
+      const std::size_t n = std::fread(text.data() + old, 1, chunk_bytes_, file_);
+      text.resize(old + n);
+      if (n == 0) {
+        if (std::ferror(file_)) throw DataError(path_, fmt::format("read error ({})", std::strerror(errno)));
+        eof_ = true;
       }
-      if (eof_ && carry_.find('\n') == std::string::npos) cut = carry_.size();
     }
+    if (eof_) break;
+    const void* nl = memrchr(text.data() + old, '\n', text.size() - old);
+    if (nl) {
+      const std::size_t cut = static_cast<const char*>(nl) - text.data() + 1;
+      carry_.assign(text, cut, std::string::npos);
+      text.resize(cut);
+      return true;
+    }
+    // A line longer than a chunk: read on until it ends.
   }
-  text.assign(carry_, 0, cut);
-  carry_.erase(0, cut);
-  first_line = line_ + 1;
-  line_ += static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n'));
-  at_end = eof_ && carry_.empty();
-  return true;
+  at_end = true;
+  return !text.empty();
 }
 
 }  // namespace pr

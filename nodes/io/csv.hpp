@@ -15,11 +15,12 @@ namespace pr {
 class DataError : public std::runtime_error {
  public:
   DataError(std::string where, const std::string& what)
-      : std::runtime_error(where + ": " + what), where_(std::move(where)) {}
+      : std::runtime_error(where + ": " + what), where_(std::move(where)), message_(what) {}
   const std::string& where() const { return where_; }
+  const std::string& message() const { return message_; }  // without the place
 
  private:
-  std::string where_;
+  std::string where_, message_;
 };
 
 /// One CSV row split into fields, with typed access and errors that name file:line. A view:
@@ -109,16 +110,18 @@ class CsvChunker {
   int column(std::string_view name) const { return column_of(header_, name); }
   int require(std::string_view name) const;
 
-  /// The next run of whole lines and the number of its first line; false at end of file.
-  /// `at_end` is set for the chunk that ends the file.
-  bool next(std::string& text, std::size_t& first_line, bool& at_end);
+  /// The next run of whole lines; false at end of file. `at_end` is set for the chunk that ends
+  /// the file. Lines are not counted here (that is left to the parallel parsers): the first
+  /// chunk starts at first_data_line().
+  bool next(std::string& text, bool& at_end);
+  std::size_t first_data_line() const { return header_lines_ + 1; }
 
  private:
   std::string path_;
   std::FILE* file_ = nullptr;
   std::size_t chunk_bytes_;
-  std::string carry_;
-  std::size_t line_ = 0;  // lines consumed so far
+  std::string carry_;       // the start of a line that the previous chunk cut off
+  std::size_t header_lines_ = 0;
   bool eof_ = false;
   std::vector<std::string> header_;
 };

@@ -7,6 +7,21 @@
 #include <fmt/format.h>
 
 namespace pr {
+namespace {
+
+// Characters the element scanner must look at, outside and inside strings.
+struct ScanTables {
+  bool top[256] = {}, nested[256] = {}, string[256] = {};
+  ScanTables() {
+    // Separators matter only between elements (depth 0); inside one, brackets and quotes do.
+    for (unsigned char c : {'"', '{', '}', '[', ']', ',', '\n'}) top[c] = true;
+    for (unsigned char c : {'"', '{', '}', '[', ']', '\n'}) nested[c] = true;
+    for (unsigned char c : {'"', '\\', '\n'}) string[c] = true;
+  }
+};
+const ScanTables kScan;
+
+}  // namespace
 
 JsonArrayStream::JsonArrayStream(std::string path, std::string key)
     : path_(std::move(path)), key_(std::move(key)) {
@@ -102,6 +117,7 @@ void JsonArrayStream::read_value(std::string* out) {
     const char* start = p;
     for (; p < end; ++p) {
       const char c = *p;
+      if (!(in_string ? kScan.string : depth > 0 ? kScan.nested : kScan.top)[static_cast<unsigned char>(c)]) continue;
       if (c == '\n') {
         ++line_;
         continue;

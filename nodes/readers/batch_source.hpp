@@ -16,10 +16,12 @@
 
 namespace pr {
 
-/// When a batch is closed: by sample count or by the time it spans.
+/// When a batch is closed: by sample count or by the time it spans. Recorded files use large
+/// batches (each message costs a hop through every node); downstream nodes bound their waits in
+/// seconds, so a 0.5 s span is well inside what they tolerate.
 struct BatchLimits {
-  std::size_t max_samples = 512;
-  TimeNs max_span = 100'000'000;  // 100 ms: keeps latency low for live streams
+  std::size_t max_samples = 4096;
+  TimeNs max_span = 500'000'000;
 };
 
 /// ErrorReport envelope for bad input at `where` (file:line).
@@ -110,6 +112,11 @@ struct ParsedSamples : ParsedChunk {
   std::vector<std::size_t> lines;
   std::vector<std::pair<std::size_t, Envelope>> errors;  // (index into samples, report)
   std::string read_error, read_error_where;               // reported after the samples
+  // CSV: lines are counted by the parallel parser, relative to the chunk; the serial order stage
+  // turns them into file line numbers and writes the errors' "file:line".
+  bool relative_lines = false;
+  std::size_t line_count = 0;
+  std::vector<std::pair<std::size_t, std::string>> error_lines;  // per error: (relative line, message)
 };
 
 /// Orders parsed samples across chunks: times must increase (strict) or not decrease, per `key`
@@ -124,12 +131,20 @@ class OrderedBatcher {
       : name_(std::move(name)), path_(std::move(path)), strict_(strict), key_(key), queue_(limits) {}
 
   void order(ParsedSamples<Sample>& in, bool last, std::vector<Envelope>& out) {
+    const std::size_t base = in.relative_lines ? next_line_ : 0;
+    if (in.relative_lines)
+      for (std::size_t k = 0; k < in.errors.size(); ++k) {
+        const auto& [rel, msg] = in.error_lines[k];
+        const std::string where = fmt::format("{}:{}", path_, base + rel);
+        in.errors[k].second = error_envelope(name_, where, where + ": " + msg);
+      }
     std::size_t next_error = 0;
     for (std::size_t i = 0; i <= in.samples.size(); ++i) {
       while (next_error < in.errors.size() && in.errors[next_error].first == i) error(std::move(in.errors[next_error++].second));
       if (i == in.samples.size() || skipping_) continue;
-      add(in.samples[i], in.lines[i]);
+      add(in.samples[i], base + in.lines[i]);
     }
+    next_line_ += in.line_count;
     if (!in.read_error.empty()) error(error_envelope(name_, in.read_error_where, in.read_error, last_all_ == kNoTime ? 0 : last_all_));
     if (last) queue_.flush();
     Envelope r;
@@ -180,6 +195,9 @@ class OrderedBatcher {
   std::unordered_map<std::uint64_t, TimeNs> last_by_key_;
   int errors_ = 0;
   bool skipping_ = false;
+
+ public:
+  std::size_t next_line_ = 0;  // file line number of the next chunk's first line (CSV)
 };
 
 /// A CSV file read as time-ordered sample batches: `parse` fills one sample from a row (pure;
@@ -195,13 +213,15 @@ class CsvSource : public ParallelSource {
   CsvSource(std::string name, std::unique_ptr<CsvChunker> csv, Parser parse, bool strict = true, KeyFn key = nullptr,
             BatchLimits limits = {})
       : name_(std::move(name)), csv_(std::move(csv)), parse_(std::move(parse)),
-        batcher_(name_, csv_->path(), strict, key, limits) {}
+        batcher_(name_, csv_->path(), strict, key, limits) {
+    batcher_.next_line_ = csv_->first_data_line();
+  }
 
   std::string name() const override { return name_; }
 
   bool read_chunk(RawChunk& c) override {
     bool at_end = false;
-    if (!csv_->next(c.text, c.first_line, at_end)) {
+    if (!csv_->next(c.text, at_end)) {
       c.last = true;
       return false;
     }
@@ -211,9 +231,10 @@ class CsvSource : public ParallelSource {
 
   std::unique_ptr<ParsedChunk> parse_chunk(const RawChunk& c) const override {
     auto out = std::make_unique<ParsedSamples<Sample>>();
+    out->relative_lines = true;
     CsvRow row(&csv_->path(), &csv_->header());
     std::string_view text(c.text);
-    std::size_t line = c.first_line;
+    std::size_t line = 0;  // relative to the chunk
     while (!text.empty()) {
       const auto nl = text.find('\n');
       const bool final_line = nl == std::string_view::npos;
@@ -229,11 +250,13 @@ class CsvSource : public ParallelSource {
             out->lines.push_back(line);
           }
         } catch (const DataError& e) {
-          out->errors.push_back({out->samples.size(), error_envelope(name_, e.where(), e.what())});
+          out->errors.push_back({out->samples.size(), Envelope{}});
+          out->error_lines.push_back({line, e.message()});
         }
       }
       ++line;
     }
+    out->line_count = line - (!c.text.empty() && c.text.back() != '\n' ? 1 : 0);
     return out;
   }
 
