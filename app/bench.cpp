@@ -143,7 +143,8 @@ void add_bench(CLI::App& app, int& rc) {
   cmd->add_option("--objects", o->objects, "objects in the scene")->capture_default_str();
   cmd->add_option("--long-minutes", o->long_minutes, "length of the memory-comparison recording (0: skip)")
       ->capture_default_str();
-  cmd->add_option("--repeats", o->repeats, "runs per configuration (the fastest counts)")->capture_default_str();
+  cmd->add_option("--repeats", o->repeats, "runs per configuration (fastest for speed, largest peak for memory)")
+      ->capture_default_str();
   cmd->add_option("--cache", o->cache, "where generated recordings are kept")->capture_default_str();
   cmd->add_option("--json", o->json, "also write the figures as JSON");
   cmd->callback([o, &rc] {
@@ -155,20 +156,24 @@ void add_bench(CLI::App& app, int& rc) {
           "adt_reader path={} ! gaze_projector ! in_hand_detector ! prime_detector ! sequence_cutter ! "
           "dataset_writer out={} print=false",
           rec, out));
-      auto best = [&](const std::string& name, const RunOptions& opt) {
+      // The fastest of the repeats counts for speed; the largest peak for memory (worst case).
+      auto best = [&](const std::string& name, const GraphSpec& g, const RunOptions& opt) {
         Measure m;
+        double peak = 0;
         for (int r = 0; r < std::max(1, o->repeats); ++r) {
-          Measure x = measure(name, spec, opt);
+          Measure x = measure(name, g, opt);
+          peak = std::max(peak, x.peak_mb);
           if (r == 0 || x.wall_s < m.wall_s) m = x;
         }
+        m.peak_mb = peak;
         return m;
       };
       RunOptions bare_opt, one, two;
       bare_opt.sequential = true;
       one.threads = 1;
       two.threads = 2;
-      std::vector<Measure> ms = {best("bare loop (no graph), 1 thread", bare_opt), best("graph, 1 thread", one),
-                                 best("graph, 2 threads", two)};
+      std::vector<Measure> ms = {best("bare loop (no graph), 1 thread", spec, bare_opt),
+                                 best("graph, 1 thread", spec, one), best("graph, 2 threads", spec, two)};
       Measure long_run;
       std::string long_rec;
       if (o->long_minutes > 0) {
@@ -177,7 +182,7 @@ void add_bench(CLI::App& app, int& rc) {
             "adt_reader path={} ! gaze_projector ! in_hand_detector ! prime_detector ! sequence_cutter ! "
             "dataset_writer out={}-long print=false",
             long_rec, out));
-        long_run = measure("graph, 2 threads, long recording", long_spec, two);
+        long_run = best(fmt::format("graph, 2 threads, {:.0f}-min recording", o->long_minutes), long_spec, two);
       }
       const auto& s = ms[0].stats.samples;
       auto get = [&](const char* k) { return s.count(k) ? s.at(k) : 0; };
@@ -210,8 +215,8 @@ void add_bench(CLI::App& app, int& rc) {
                                "frames/s per core\n",
                                ref / 1e6);
       if (o->long_minutes > 0)
-        std::cout << fmt::format("peak memory: {:.0f}-minute recording {:.1f} MB, {:.0f}-minute recording {:.1f} MB "
-                                 "(ratio {:.2f})\n",
+        std::cout << fmt::format("peak memory (largest of the repeats, 2 threads): {:.0f}-minute recording {:.1f} MB, "
+                                 "{:.0f}-minute recording {:.1f} MB (ratio {:.2f})\n",
                                  o->minutes, ms[2].peak_mb, o->long_minutes, long_run.peak_mb, long_run.peak_mb / ms[2].peak_mb);
       if (!o->json.empty()) {
         nlohmann::ordered_json j;

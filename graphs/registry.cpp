@@ -20,9 +20,25 @@
 
 namespace pr {
 
-const Registry& Registry::instance() {
-  static const Registry r;
+Registry& Registry::mutable_instance() {
+  static Registry r;
   return r;
+}
+
+const Registry& Registry::instance() { return mutable_instance(); }
+
+void Registry::register_node(NodeDoc doc, NodeFactory factory) {
+  Registry& r = mutable_instance();
+  if (r.is_reader(doc.name) || r.is_link(doc.name) || r.is_node(doc.name))
+    throw ConfigError(fmt::format("register_node: '{}' is already registered", doc.name));
+  r.add_node(std::move(doc), std::move(factory));
+}
+
+void Registry::register_reader(NodeDoc doc, ReaderFactory factory) {
+  Registry& r = mutable_instance();
+  if (r.is_reader(doc.name) || r.is_link(doc.name) || r.is_node(doc.name))
+    throw ConfigError(fmt::format("register_reader: '{}' is already registered", doc.name));
+  r.add_reader(std::move(doc), std::move(factory));
 }
 
 void Registry::add_reader(NodeDoc d, ReaderFactory f) {

@@ -28,6 +28,11 @@ class Registry {
  public:
   static const Registry& instance();
 
+  /// Adds a user node (call before building graphs that use it); it then works in graph lines
+  /// and `nodes` lists it. Throws ConfigError if the name is taken.
+  static void register_node(NodeDoc doc, NodeFactory factory);
+  static void register_reader(NodeDoc doc, ReaderFactory factory);
+
   bool is_reader(const std::string& n) const { return readers_.count(n) > 0; }
   bool is_link(const std::string& n) const { return links_.count(n) > 0; }
   bool is_node(const std::string& n) const { return nodes_.count(n) > 0; }
@@ -42,6 +47,7 @@ class Registry {
 
  private:
   Registry();
+  static Registry& mutable_instance();
   void add_reader(NodeDoc d, ReaderFactory f);
   void add_link(NodeDoc d, LinkFactory f);
   void add_node(NodeDoc d, NodeFactory f);

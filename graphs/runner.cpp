@@ -2,6 +2,7 @@
 
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/global_control.h>
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -108,7 +109,8 @@ class Progress {
     std::int64_t done = c_.streams_ended, n = streams_;
     std::string bar;
     if (n > 0) {
-      int w = 24, f = static_cast<int>(w * done / std::max<std::int64_t>(n, 1));
+      const int w = 24;
+      const int f = static_cast<int>(std::clamp<std::int64_t>(w * done / std::max<std::int64_t>(n, 1), 0, w));
       bar = "[" + std::string(f, '#') + std::string(w - f, '.') + "] ";
     }
     std::int64_t samples = 0;
@@ -408,16 +410,28 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
   Counters c;
   auto t0 = std::chrono::steady_clock::now();
   // As in the graph: the tally sees what the per-stream part delivers to the shared part.
+  const bool has_tail = !shared.empty();
   SequentialPipeline tail(std::move(shared), [&](const Envelope& e) { tally(c, e); });
   SequentialPipeline pipe(std::move(per_stream), [&](const Envelope& e) {
     tally(c, e);
-    tail.push(e);
+    if (has_tail) tail.push(e);
   });
-  auto count_in = [&](const Envelope& e) {
+  auto count = [&](const Envelope& e) {
     ++c.envelopes;
     c.read_by_type[Counters::slot(e.type())] += sample_count(e);
-    pipe.push(e);
   };
+  // Counts what each source reads, as the graph runner does (not the stream's header and end).
+  struct Counting : Source {
+    std::unique_ptr<Source> inner;
+    std::function<void(const Envelope&)> count;
+    std::string name() const override { return inner->name(); }
+    bool next(Envelope& out) override {
+      if (!inner->next(out)) return false;
+      count(out);
+      return true;
+    }
+  };
+  auto count_in = [&](const Envelope& e) { pipe.push(e); };
   std::int64_t n = 0;
   if (reg.is_link(head.type)) {
     auto link = reg.open_link(head.type, head.params);
@@ -429,13 +443,22 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
         count_in(make_envelope(0, 0, 0, ErrorReport{link->name(), link->name(), ex.what(), false}));
         break;
       }
+      count(e);
       count_in(e);
     }
   } else {
     auto recs = reg.open(head.type, head.params);
     n = static_cast<std::int64_t>(recs.size());
     Progress progress(c, n, opt.progress_interval_s);
-    for (std::size_t r = 0; r < recs.size(); ++r) read_recording_sequentially(r + 1, recs[r], count_in);
+    for (std::size_t r = 0; r < recs.size(); ++r) {
+      for (auto& src : recs[r].sources) {
+        auto wrapped = std::make_unique<Counting>();
+        wrapped->inner = std::move(src);
+        wrapped->count = count;
+        src = std::move(wrapped);
+      }
+      read_recording_sequentially(r + 1, recs[r], count_in);
+    }
   }
   pipe.finish();
   tail.finish();

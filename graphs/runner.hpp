@@ -24,7 +24,7 @@ namespace pr {
 
 struct RunOptions {
   int threads = 0;                // 0 = all cores (tbb::global_control)
-  std::size_t in_flight_per_file = 16;
+  std::size_t in_flight_per_file = 8;  // chunks (or batches) of one file alive at once
   double progress_interval_s = 0; // > 0: progress on stderr (a bar on a terminal, else log lines)
   bool sequential = false;        // run on the calling thread without TBB (the "bare" runner)
   bool profile = false;           // time spent in each node and file stage (RunStats::profile)

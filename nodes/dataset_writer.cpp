@@ -1,6 +1,8 @@
 #include "nodes/dataset_writer.hpp"
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <fmt/format.h>
@@ -58,26 +60,22 @@ std::vector<float> frames_f32(const std::vector<BodyPose>& joints, std::size_t f
   return out;
 }
 
-struct MeanStd {
-  double mean = 0, std = 0;
-  std::size_t n = 0;
-};
-MeanStd mean_std(const std::vector<double>& v) {
-  MeanStd m;
-  m.n = v.size();
-  if (v.empty()) return m;
-  for (double x : v) m.mean += x;
-  m.mean /= static_cast<double>(v.size());
-  for (double x : v) m.std += (x - m.mean) * (x - m.mean);
-  m.std = std::sqrt(m.std / static_cast<double>(v.size()));  // population std (numpy default)
-  return m;
-}
-
 std::string csv_field(const std::string& s) {
   if (s.find_first_of(",\"\n") == std::string::npos) return s;
   std::string q = "\"";
   for (char c : s) { if (c == '"') q += '"'; q += c; }
   return q + "\"";
+}
+
+std::FILE* open_or_throw(const std::string& path, const char* mode) {
+  std::FILE* f = std::fopen(path.c_str(), mode);
+  if (!f) throw std::runtime_error(fmt::format("{}: cannot open ({})", path, std::strerror(errno)));
+  return f;
+}
+
+void put(std::FILE* f, std::string_view text, const std::string& path) {
+  if (std::fwrite(text.data(), 1, text.size(), f) != text.size())
+    throw std::runtime_error(fmt::format("{}: write failed ({})", path, std::strerror(errno)));
 }
 
 }  // namespace
@@ -90,11 +88,12 @@ DatasetWriter::DatasetWriter(const Params& p)
   if (train_fraction_ < 0 || train_fraction_ > 1) throw ConfigError("dataset_writer: train_fraction must be in [0, 1]");
   while (out_.size() > 1 && out_.back() == '/') out_.pop_back();
   staging_ = fmt::format("{}.partial-{}", out_, ::getpid());
-  discarded_csv_ = "dataset,recording,key,action,t_event_s,stage,reason\n";
   p.check_all_used(type());
 }
 
 DatasetWriter::~DatasetWriter() {
+  if (spill_) std::fclose(spill_);
+  if (discarded_csv_) std::fclose(discarded_csv_);
   // A run that never finished leaves no half-written dataset behind.
   if (staged_ && !finished_) {
     std::error_code ec;
@@ -108,7 +107,74 @@ void DatasetWriter::ensure_staging() {
   fs::remove_all(staging_, ec);
   fs::create_directories(fs::path(staging_) / "joints");
   fs::create_directories(fs::path(staging_) / "context");
+  spill_ = open_or_throw((fs::path(staging_) / ".index-entries.jsonl").string(), "w+b");
+  discarded_csv_ = open_or_throw((fs::path(staging_) / "discarded.csv").string(), "wb");
+  put(discarded_csv_, "dataset,recording,key,action,t_event_s,stage,reason\n", staging_);
   staged_ = true;
+}
+
+void DatasetWriter::write_sequence(const Sequence& s) {
+  if (!ids_.insert(s.id).second) {
+    ++error_count_;
+    errors_.push_back({type(), s.id, "duplicate sequence id; second one skipped", false});
+    spdlog::error("dataset_writer: duplicate sequence id {}", s.id);
+    return;
+  }
+  const SequenceStats st = sequence_stats(s);
+  if (s.n_frames > 0) {
+    const std::size_t n = static_cast<std::size_t>(s.n_frames);
+    auto main = frames_f32(s.joints, 1, n + 1);
+    write_npy_f32((fs::path(staging_) / "joints" / (s.id + ".npy")).string(), {n, kBodyJoints, 3}, main.data());
+    std::vector<BodyPose> ctx = {s.joints.front(), s.joints.back()};
+    auto c = frames_f32(ctx, 0, 2);
+    write_npy_f32((fs::path(staging_) / "context" / (s.id + ".npy")).string(), {2, kBodyJoints, 3}, c.data());
+  }
+  json t = {{"center", vec(s.event.target.center)}};
+  if (s.event.target.has_box) {
+    t["min"] = vec(s.event.target.min);
+    t["max"] = vec(s.event.target.max);
+  }
+  json j = {{"id", s.id},
+            {"dataset", s.dataset},
+            {"recording", s.recording},
+            {"object", s.event.object},
+            {"object_uid", s.event.object_uid},
+            {"action", to_string(s.event.action)},
+            {"event_source", s.event.source},
+            {"t_event", ns_to_s(s.event.t_event)},
+            {"t_prime", ns_to_s(s.t_prime)},
+            {"prime_kind", s.prime_kind},
+            {"prime_frame", s.prime_frame},
+            {"first_frame", s.first_frame},
+            {"n_frames", s.n_frames},
+            {"has_motion", s.n_frames > 0},
+            {"target", t},
+            {"text", s.text},
+            {"prime_gap_s", st.prime_gap_s}};
+  if (s.n_frames > 0) {
+    j["joints"] = "joints/" + s.id + ".npy";
+    j["context"] = "context/" + s.id + ".npy";
+    j["duration_s"] = st.duration_s;
+    j["body_movement_m"] = st.body_movement_m;
+    j["hand_movement_m"] = st.hand_movement_m;
+  }
+  const std::string line = j.dump() + "\n";
+  put(spill_, line, staging_);
+  metas_.push_back({s.id, s.dataset, s.recording, spill_size_, line.size()});
+  spill_size_ += line.size();
+  for (const std::string& key : {s.dataset, std::string("all")}) {
+    DatasetStats& d = stats_[key];
+    ++d.sequences;
+    ++d.per_recording[s.dataset + "/" + s.recording];
+    d.gap.add(st.prime_gap_s);
+    if (s.n_frames > 0) {
+      d.duration.add(st.duration_s);
+      d.body.add(st.body_movement_m);
+      d.hand.add(st.hand_movement_m);
+    } else {
+      ++d.no_motion;
+    }
+  }
 }
 
 void DatasetWriter::process(const Envelope& in, Emitter&) {
@@ -121,38 +187,20 @@ void DatasetWriter::process(const Envelope& in, Emitter&) {
       r.source = s->source;
       return;
     }
-    case MsgType::kSequence: {
+    case MsgType::kSequence:
       ensure_staging();
-      Sequence s = *in.get<Sequence>();
-      if (entries_.count(s.id)) {
-        ++error_count_;
-        errors_.push_back({type(), s.id, "duplicate sequence id; second one skipped", false});
-        spdlog::error("dataset_writer: duplicate sequence id {}", s.id);
-        return;
-      }
-      SequenceStats st = sequence_stats(s);
-      if (s.n_frames > 0) {
-        const std::size_t n = static_cast<std::size_t>(s.n_frames);
-        auto main = frames_f32(s.joints, 1, n + 1);
-        write_npy_f32((fs::path(staging_) / "joints" / (s.id + ".npy")).string(), {n, kBodyJoints, 3}, main.data());
-        std::vector<BodyPose> ctx = {s.joints.front(), s.joints.back()};
-        auto c = frames_f32(ctx, 0, 2);
-        write_npy_f32((fs::path(staging_) / "context" / (s.id + ".npy")).string(), {2, kBodyJoints, 3}, c.data());
-      }
-      s.joints.clear();
-      s.joints.shrink_to_fit();
-      std::string id = s.id;
-      entries_.emplace(std::move(id), Entry{std::move(s), st});
+      write_sequence(*in.get<Sequence>());
       return;
-    }
     case MsgType::kDiscard: {
+      ensure_staging();
       const auto* d = in.get<Discard>();
       const auto& r = recordings_[in.header.stream];
       ++discarded_[d->reason];
       ++discarded_by_dataset_[r.dataset][d->reason];
-      discarded_csv_ += fmt::format("{},{},{},{},{:.6f},{},{}\n", csv_field(r.dataset), csv_field(r.recording),
-                                    csv_field(d->event.key), to_string(d->event.action), ns_to_s(d->event.t_event),
-                                    csv_field(d->stage), csv_field(d->reason));
+      put(discarded_csv_,
+          fmt::format("{},{},{},{},{:.6f},{},{}\n", csv_field(r.dataset), csv_field(r.recording), csv_field(d->event.key),
+                      to_string(d->event.action), ns_to_s(d->event.t_event), csv_field(d->stage), csv_field(d->reason)),
+          staging_);
       return;
     }
     case MsgType::kError: {
@@ -179,113 +227,89 @@ void DatasetWriter::finish(Emitter&) {
   std::map<std::string, std::map<std::string, std::string>> split;
   for (auto& [ds, ids] : by_dataset) split[ds] = split_recordings(ids, seed_, train_fraction_);
 
-  json seqs = json::array();
-  struct Acc { std::vector<double> dur, gap, body, hand; std::size_t n = 0, train = 0, test = 0, no_motion = 0; };
-  std::map<std::string, Acc> acc;
-  for (auto& [id, e] : entries_) {
-    const Sequence& s = e.seq;
-    const std::string side = split[s.dataset][s.recording];
-    json t = {{"center", vec(s.event.target.center)}};
-    if (s.event.target.has_box) {
-      t["min"] = vec(s.event.target.min);
-      t["max"] = vec(s.event.target.max);
+  // index.json, streamed: the sequences come back from the spill file in id order.
+  const std::string index_path = (fs::path(staging_) / "index.json").string();
+  const std::string index_tmp = temp_name_for(index_path);
+  std::FILE* idx = open_or_throw(index_tmp, "wb");
+  try {
+    put(idx, fmt::format("{{\"format\":\"primereach-dataset\",\"version\":1,\"fps\":20,\"frame\":{},"
+                         "\"split_seed\":{},\"train_fraction\":{},\n\"sequences\":[\n",
+                         json("Y-up world metres; joints/<id>.npy are frames s..e, context/<id>.npy frames s-1 and e+1").dump(),
+                         seed_, json(train_fraction_).dump()),
+        index_tmp);
+    std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
+    std::fflush(spill_);
+    std::string buf;
+    for (std::size_t i = 0; i < metas_.size(); ++i) {
+      const Meta& m = metas_[i];
+      buf.resize(m.length);
+      if (std::fseek(spill_, static_cast<long>(m.offset), SEEK_SET) != 0 || std::fread(buf.data(), 1, m.length, spill_) != m.length)
+        throw std::runtime_error(staging_ + ": cannot read back the index entries");
+      json j = json::parse(buf);
+      j["split"] = split[m.dataset][m.recording];
+      put(idx, j.dump() + (i + 1 < metas_.size() ? ",\n" : "\n"), index_tmp);
     }
-    json j = {{"id", s.id},
-              {"dataset", s.dataset},
-              {"recording", s.recording},
-              {"object", s.event.object},
-              {"object_uid", s.event.object_uid},
-              {"action", to_string(s.event.action)},
-              {"event_source", s.event.source},
-              {"t_event", ns_to_s(s.event.t_event)},
-              {"t_prime", ns_to_s(s.t_prime)},
-              {"prime_kind", s.prime_kind},
-              {"prime_frame", s.prime_frame},
-              {"first_frame", s.first_frame},
-              {"n_frames", s.n_frames},
-              {"has_motion", s.n_frames > 0},
-              {"target", t},
-              {"split", side},
-              {"text", s.text},
-              {"prime_gap_s", e.stats.prime_gap_s}};
-    if (s.n_frames > 0) {
-      j["joints"] = "joints/" + s.id + ".npy";
-      j["context"] = "context/" + s.id + ".npy";
-      j["duration_s"] = e.stats.duration_s;
-      j["body_movement_m"] = e.stats.body_movement_m;
-      j["hand_movement_m"] = e.stats.hand_movement_m;
+    json recs = json::array();
+    for (const auto& [sid, r] : recordings_) {
+      json c = json::object();
+      for (const auto& [k, v] : r.counters) c[k] = v;
+      recs.push_back({{"dataset", r.dataset}, {"recording", r.recording}, {"source", r.source},
+                      {"split", split[r.dataset][r.recording]}, {"complete", r.ended}, {"counters", c}});
     }
-    seqs.push_back(std::move(j));
-    for (const std::string& key : {s.dataset, std::string("all")}) {
-      Acc& a = acc[key];
-      ++a.n;
-      (side == "train" ? a.train : a.test)++;
-      a.gap.push_back(e.stats.prime_gap_s);
-      if (s.n_frames > 0) {
-        a.dur.push_back(e.stats.duration_s);
-        a.body.push_back(e.stats.body_movement_m);
-        a.hand.push_back(e.stats.hand_movement_m);
-      } else {
-        ++a.no_motion;
-      }
+    json disc = json::object();
+    for (const auto& [k, v] : discarded_) disc[k] = v;
+    json disc_ds = json::object();
+    for (const auto& [ds, m] : discarded_by_dataset_) {
+      json d = json::object();
+      for (const auto& [k, v] : m) d[k] = v;
+      disc_ds[ds] = d;
     }
+    json errs = json::array();
+    for (const auto& e : errors_) errs.push_back({{"node", e.node}, {"where", e.where}, {"message", e.message}});
+    put(idx, fmt::format("],\n\"discarded\":{},\n\"discarded_by_dataset\":{},\n\"recordings\":{},\n\"error_count\":{},"
+                         "\n\"errors\":{}\n}}\n",
+                         disc.dump(), disc_ds.dump(), recs.dump(), error_count_, errs.dump()),
+        index_tmp);
+    if (std::fclose(idx) != 0) throw std::runtime_error(index_tmp + ": close failed");
+    idx = nullptr;
+  } catch (...) {
+    if (idx) std::fclose(idx);
+    std::remove(index_tmp.c_str());
+    throw;
   }
-
-  json recs = json::array();
-  for (const auto& [sid, r] : recordings_) {
-    json c = json::object();
-    for (const auto& [k, v] : r.counters) c[k] = v;
-    recs.push_back({{"dataset", r.dataset}, {"recording", r.recording}, {"source", r.source},
-                    {"split", split[r.dataset][r.recording]}, {"complete", r.ended}, {"counters", c}});
-  }
-  json disc = json::object();
-  for (const auto& [k, v] : discarded_) disc[k] = v;
-  json disc_ds = json::object();
-  for (const auto& [ds, m] : discarded_by_dataset_) {
-    json d = json::object();
-    for (const auto& [k, v] : m) d[k] = v;
-    disc_ds[ds] = d;
-  }
-  json errs = json::array();
-  for (const auto& e : errors_) errs.push_back({{"node", e.node}, {"where", e.where}, {"message", e.message}});
-
-  json index = {{"format", "primereach-dataset"},
-                {"version", 1},
-                {"fps", 20},
-                {"frame", "Y-up world metres; joints/<id>.npy are frames s..e, context/<id>.npy frames s-1 and e+1"},
-                {"split_seed", seed_},
-                {"train_fraction", train_fraction_},
-                {"sequences", seqs},
-                {"discarded", disc},
-                {"discarded_by_dataset", disc_ds},
-                {"recordings", recs},
-                {"error_count", error_count_},
-                {"errors", errs}};
-  write_file_atomic((fs::path(staging_) / "index.json").string(), index.dump(1) + "\n");
-  write_file_atomic((fs::path(staging_) / "discarded.csv").string(), discarded_csv_);
+  fs::rename(index_tmp, index_path);
+  std::fclose(spill_);
+  spill_ = nullptr;
+  fs::remove(fs::path(staging_) / ".index-entries.jsonl");
+  if (std::fclose(discarded_csv_) != 0) throw std::runtime_error(staging_ + "/discarded.csv: close failed");
+  discarded_csv_ = nullptr;
 
   // Table 1: mean ± std per dataset.
   json stats = json::object();
   table_ = "| Dataset | #P&R seq. | train/test | Sequence duration (s) | Prime gap (s) | Body movement (m) | Hand movement (m) | no motion | discarded |\n"
            "|---|---|---|---|---|---|---|---|---|\n";
-  auto cell = [](const MeanStd& m) { return m.n ? fmt::format("{:.2f} ± {:.2f}", m.mean, m.std) : std::string("--"); };
-  auto js = [](const MeanStd& m) { return json{{"mean", m.mean}, {"std", m.std}, {"n", m.n}}; };
+  auto cell = [](const Running& m) { return m.n ? fmt::format("{:.2f} ± {:.2f}", m.mean, m.std()) : std::string("--"); };
+  auto js = [](const Running& m) { return json{{"mean", m.mean}, {"std", m.std()}, {"n", m.n}}; };
   std::vector<std::string> names;
-  for (const auto& [ds, a] : acc) if (ds != "all") names.push_back(ds);
-  for (const auto& [ds, m] : discarded_by_dataset_) if (!acc.count(ds)) names.push_back(ds);
+  for (const auto& [ds, a] : stats_) if (ds != "all") names.push_back(ds);
+  for (const auto& [ds, m] : discarded_by_dataset_) if (!stats_.count(ds)) names.push_back(ds);
   std::sort(names.begin(), names.end());
   names.push_back("all");
   for (const auto& ds : names) {
-    Acc a = acc.count(ds) ? acc[ds] : Acc{};
+    const DatasetStats a = stats_.count(ds) ? stats_.at(ds) : DatasetStats{};
     std::int64_t nd = 0;
     if (ds == "all") for (const auto& [k, v] : discarded_) nd += v;
-    else if (discarded_by_dataset_.count(ds)) for (const auto& [k, v] : discarded_by_dataset_[ds]) nd += v;
-    MeanStd dur = mean_std(a.dur), gap = mean_std(a.gap), body = mean_std(a.body), hand = mean_std(a.hand);
-    stats[ds] = {{"sequences", a.n}, {"train", a.train}, {"test", a.test}, {"no_motion", a.no_motion},
-                 {"discarded", nd}, {"duration_s", js(dur)}, {"prime_gap_s", js(gap)},
-                 {"body_movement_m", js(body)}, {"hand_movement_m", js(hand)}};
-    table_ += fmt::format("| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} |\n", ds, a.n, a.train, a.test, cell(dur),
-                          cell(gap), cell(body), cell(hand), a.no_motion, nd);
+    else if (discarded_by_dataset_.count(ds)) for (const auto& [k, v] : discarded_by_dataset_.at(ds)) nd += v;
+    std::size_t train = 0, test = 0;
+    for (const auto& [key, n] : a.per_recording) {
+      const auto slash = key.find('/');
+      (split[key.substr(0, slash)][key.substr(slash + 1)] == "train" ? train : test) += n;
+    }
+    stats[ds] = {{"sequences", a.sequences}, {"train", train}, {"test", test}, {"no_motion", a.no_motion},
+                 {"discarded", nd}, {"duration_s", js(a.duration)}, {"prime_gap_s", js(a.gap)},
+                 {"body_movement_m", js(a.body)}, {"hand_movement_m", js(a.hand)}};
+    table_ += fmt::format("| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} |\n", ds, a.sequences, train, test,
+                          cell(a.duration), cell(a.gap), cell(a.body), cell(a.hand), a.no_motion, nd);
   }
   json stats_doc = {{"definition", "mean ± population std over sequences (curation.md §9); duration = (e − s)/20 s, "
                                    "prime gap = t_e − t_p, movements = max displacement from the first frame"},
@@ -304,7 +328,7 @@ void DatasetWriter::finish(Emitter&) {
   if (!old.empty()) fs::remove_all(old, ec);
   finished_ = true;
   if (print_) std::cout << table_ << std::flush;
-  spdlog::info("dataset_writer: {} sequences written to {}", entries_.size(), out_);
+  spdlog::info("dataset_writer: {} sequences written to {}", metas_.size(), out_);
 }
 
 }  // namespace pr

@@ -14,7 +14,10 @@
 // round(train_fraction·n) are train; every sequence takes its recording's side.
 //
 // Parameters: out (required), split_seed = 0, train_fraction = 0.7, print = true
+#include <cmath>
+#include <cstdio>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -47,9 +50,27 @@ class DatasetWriter : public Node {
   const std::string& out_dir() const { return out_; }
 
  private:
-  struct Entry {
-    Sequence seq;  // joints dropped after writing
-    SequenceStats stats;
+  // Per-sequence metadata stays on disk (a spill file in the staging folder) so that memory does
+  // not grow with the recording; only what sorting and the split need is kept.
+  struct Meta {
+    std::string id, dataset, recording;
+    std::uint64_t offset = 0, length = 0;
+  };
+  struct Running {  // Welford mean / population std, in O(1) memory
+    std::size_t n = 0;
+    double mean = 0, m2 = 0;
+    void add(double x) {
+      ++n;
+      const double d = x - mean;
+      mean += d / static_cast<double>(n);
+      m2 += d * (x - mean);
+    }
+    double std() const { return n ? std::sqrt(m2 / static_cast<double>(n)) : 0.0; }
+  };
+  struct DatasetStats {
+    std::size_t sequences = 0, no_motion = 0;
+    std::map<std::string, std::size_t> per_recording;
+    Running duration, gap, body, hand;
   };
   struct RecordingInfo {
     std::string dataset, recording, source;
@@ -58,16 +79,21 @@ class DatasetWriter : public Node {
   };
 
   void ensure_staging();
+  void write_sequence(const Sequence& s);
 
   std::string out_, staging_;
   std::uint64_t seed_;
   double train_fraction_;
   bool print_;
   bool staged_ = false, finished_ = false;
-  std::map<std::string, Entry> entries_;  // by id: sorted output
+  std::FILE* spill_ = nullptr;
+  std::uint64_t spill_size_ = 0;
+  std::vector<Meta> metas_;
+  std::set<std::string> ids_;
+  std::map<std::string, DatasetStats> stats_;  // by dataset
   std::map<std::string, std::int64_t> discarded_;
   std::map<std::string, std::map<std::string, std::int64_t>> discarded_by_dataset_;
-  std::string discarded_csv_;
+  std::FILE* discarded_csv_ = nullptr;
   std::map<std::uint64_t, RecordingInfo> recordings_;
   std::vector<ErrorReport> errors_;
   std::int64_t error_count_ = 0;

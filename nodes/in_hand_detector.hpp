@@ -65,8 +65,8 @@ class InHandDetector : public Node {
   };
   struct State {
     bool use_body = true;
-    std::map<std::uint64_t, ObjectInfo> infos;
-    std::map<std::uint64_t, Track> tracks;  // ordered: deterministic output
+    std::unordered_map<std::uint64_t, ObjectInfo> infos;
+    std::unordered_map<std::uint64_t, Track> tracks;  // events are sorted before they leave
     RingBuffer<HandPoints> hands;
     TimeNs hand_watermark = kNoTime;
     TimeNs object_watermark = kNoTime;  // newest object sample seen

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "graphs/graph_spec.hpp"
+#include "graphs/registry.hpp"
 #include "graphs/runner.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
@@ -254,6 +255,33 @@ TEST(CurationGraph, ConfigurationErrorsNameTheElement) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("must be a reader"), std::string::npos) << e.what();
   }
+}
+
+}  // namespace
+}  // namespace pr
+
+namespace pr {
+namespace {
+
+// A user node registered from C++ runs in a graph line like a built-in one.
+class CountRays : public Node {
+ public:
+  explicit CountRays(const Params& p) { p.check_all_used(type()); }
+  std::string type() const override { return "count_rays_test"; }
+  void process(const Envelope& in, Emitter& out) override {
+    if (const auto* b = in.get<GazeRayBatch>()) rays += static_cast<std::int64_t>(b->samples.size());
+    out.emit(in);
+  }
+  static inline std::atomic<std::int64_t> rays{0};
+};
+
+TEST(CurationGraph, UserNodesJoinTheRegistry) {
+  Registry::register_node({"count_rays_test", "", "test", "", "", {}},
+                          [](const Params& p) { return std::make_unique<CountRays>(p); });
+  EXPECT_THROW(Registry::register_node({"prime_detector", "", "", "", "", {}}, nullptr), ConfigError);
+  run_graph(parse_graph_line("adt_reader path=" + scenes().dirs[0] + " ! gaze_projector ! count_rays_test"));
+  auto truth_gaze = 150 * 30;  // 150 s at 30 Hz
+  EXPECT_EQ(CountRays::rays.load(), truth_gaze);
 }
 
 }  // namespace
