@@ -222,8 +222,7 @@ std::vector<Recording> open_adt(const Params& p) {
       if (m.value("dataset_name", "").rfind("primereach", 0) == 0) dataset = "generated";
     }
     rec.info.dataset = dataset_opt.empty() ? dataset : dataset_opt;
-    rec.info.recording = dir.lexically_normal().filename().string();
-    if (rec.info.recording.empty()) rec.info.recording = dir.lexically_normal().parent_path().filename().string();
+    rec.info.recording = recording_name(dir);
     rec.info.source = d;
     rec.info.world_up = 'y';
     rec.info.device_T_gaze = aria::default_device_T_cpf();

@@ -4,6 +4,7 @@
 #include <type_traits>
 
 #include "nodes/algo/interpolate.hpp"
+#include "nodes/pipeline.hpp"
 
 namespace pr {
 
@@ -150,25 +151,24 @@ void GazeProjector::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEndOfStream: {
-      EndOfStream eos = *in.get<EndOfStream>();
+      std::vector<std::pair<std::string, std::int64_t>> counters;
       auto it = streams_.find(sid);
       if (it != streams_.end()) {
         State& s = it->second;
         drain(s, s.gaze_wait, true);
         drain(s, s.hand_wait, true);
         flush(sid, s, out);
-        eos.counters["gaze_projector.rays"] += s.rays;
-        eos.counters["gaze_projector.hands"] += s.hands;
+        counters = {{"rays", s.rays}, {"hands", s.hands}};
         for (int k = 0; k < 2; ++k) {
-          const std::string pre = k == 0 ? "gaze_projector.gaze_dropped_" : "gaze_projector.hand_dropped_";
-          eos.counters[pre + "before_trajectory"] += s.dropped_before[k];
-          eos.counters[pre + "after_trajectory"] += s.dropped_after[k];
-          eos.counters[pre + "in_gap"] += s.dropped_gap[k];
-          eos.counters[pre + "waiting_too_long"] += s.dropped_overflow[k];
+          const std::string pre = k == 0 ? "gaze_dropped_" : "hand_dropped_";
+          counters.insert(counters.end(), {{pre + "before_trajectory", s.dropped_before[k]},
+                                           {pre + "after_trajectory", s.dropped_after[k]},
+                                           {pre + "in_gap", s.dropped_gap[k]},
+                                           {pre + "waiting_too_long", s.dropped_overflow[k]}});
         }
         streams_.erase(it);
       }
-      out.emit(sid, in.header.t_capture, std::move(eos));
+      forward_end_of_stream(in, out, type(), counters);
       return;
     }
     default:

@@ -162,8 +162,7 @@ std::vector<Recording> open_hot3d(const Params& p) {
     if (!fs::is_directory(dir)) throw ConfigError(fmt::format("hot3d_reader: {} is not a folder", d));
     Recording rec;
     rec.info.dataset = dataset;
-    rec.info.recording = dir.lexically_normal().filename().string();
-    if (rec.info.recording.empty()) rec.info.recording = dir.lexically_normal().parent_path().filename().string();
+    rec.info.recording = recording_name(dir);
     rec.info.source = d;
     rec.info.world_up = 'z';
     rec.info.device_T_gaze = aria::default_device_T_cpf();
@@ -193,7 +192,7 @@ std::vector<Recording> open_hot3d(const Params& p) {
       notes += fmt::format("; gaze {} ({} schema)", fs::path(gaze).filename().string(), schema);
     }
     // Object names from the library; every object in dynamic_objects.csv is dynamic.
-    std::string library = library_opt.empty() ? (dir.lexically_normal().parent_path() / "object_library").string() : library_opt;
+    std::string library = library_opt.empty() ? (folder(dir).parent_path() / "object_library").string() : library_opt;
     std::map<std::uint64_t, ObjectInfo> infos;
     if (fs::exists(fs::path(library) / "instance.json")) {
       std::ifstream in(fs::path(library) / "instance.json");

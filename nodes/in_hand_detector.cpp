@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
+#include "nodes/pipeline.hpp"
 
 namespace pr {
 
@@ -246,18 +247,18 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEndOfStream: {
-      EndOfStream eos = *in.get<EndOfStream>();
+      std::vector<std::pair<std::string, std::int64_t>> counters;
       auto it = streams_.find(sid);
       if (it != streams_.end()) {
+        const State& s = it->second;
         advance(sid, it->second, true, out);
-        eos.counters["in_hand_detector.picks"] += it->second.picks;
-        eos.counters["in_hand_detector.puts"] += it->second.puts;
-        eos.counters["in_hand_detector.objects"] += static_cast<std::int64_t>(it->second.tracks.size());
-        eos.counters["in_hand_detector.max_frames_held"] =
-            std::max(eos.counters["in_hand_detector.max_frames_held"], static_cast<std::int64_t>(it->second.max_frames_held));
+        counters = {{"picks", s.picks},
+                    {"puts", s.puts},
+                    {"objects", static_cast<std::int64_t>(s.tracks.size())},
+                    {"max_frames_held", static_cast<std::int64_t>(s.max_frames_held)}};
         streams_.erase(it);
       }
-      out.emit(sid, in.header.t_capture, std::move(eos));
+      forward_end_of_stream(in, out, type(), counters);
       return;
     }
     default:

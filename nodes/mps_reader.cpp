@@ -25,8 +25,7 @@ std::vector<Recording> open_mps(const Params& p) {
     if (!fs::is_directory(dir)) throw ConfigError(fmt::format("mps_reader: {} is not a folder", dir));
     Recording rec;
     rec.info.dataset = dataset;
-    rec.info.recording = fs::path(dir).lexically_normal().filename().string();
-    if (rec.info.recording.empty()) rec.info.recording = fs::path(dir).lexically_normal().parent_path().filename().string();
+    rec.info.recording = recording_name(dir);
     rec.info.source = dir;
     rec.info.world_up = 'z';
     rec.info.device_T_gaze = aria::default_device_T_cpf();

@@ -31,6 +31,13 @@ bool finish_safely(Node& node, Emitter& out) {
   }
 }
 
+void forward_end_of_stream(const Envelope& in, Emitter& out, const std::string& node,
+                           const std::vector<std::pair<std::string, std::int64_t>>& counters) {
+  EndOfStream eos = *in.get<EndOfStream>();
+  for (const auto& [name, value] : counters) eos.counters[node + "." + name] += value;
+  out.emit(in.header.stream, in.header.t_capture, std::move(eos));
+}
+
 SequentialPipeline::SequentialPipeline(std::vector<std::unique_ptr<Node>> nodes,
                                        std::function<void(const Envelope&)> on_output)
     : nodes_(std::move(nodes)), on_output_(std::move(on_output)) {

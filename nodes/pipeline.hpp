@@ -31,6 +31,11 @@ class StampingEmitter : public Emitter {
 bool process_safely(Node& node, const Envelope& in, Emitter& out);
 bool finish_safely(Node& node, Emitter& out);
 
+/// Forwards an EndOfStream envelope with the node's per-stream counters added
+/// ("<node>.<name>" += value), so they travel in-band to the final sink.
+void forward_end_of_stream(const Envelope& in, Emitter& out, const std::string& node,
+                           const std::vector<std::pair<std::string, std::int64_t>>& counters);
+
 /// Nodes in a line, driven on the calling thread.
 class SequentialPipeline {
  public:

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "nodes/algo/intersect.hpp"
+#include "nodes/pipeline.hpp"
 
 namespace pr {
 
@@ -103,18 +104,15 @@ void PrimeDetector::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEndOfStream: {
-      EndOfStream eos = *in.get<EndOfStream>();
+      std::vector<std::pair<std::string, std::int64_t>> counters;
       auto it = streams_.find(sid);
       if (it != streams_.end()) {
         State& s = it->second;
         answer_ready(sid, s, out, true);
-        eos.counters["prime_detector.events"] += s.events;
-        eos.counters["prime_detector.primed"] += s.primed;
-        eos.counters["prime_detector.hits"] += s.hits;
-        eos.counters["prime_detector.near_misses"] += s.near_misses;
+        counters = {{"events", s.events}, {"primed", s.primed}, {"hits", s.hits}, {"near_misses", s.near_misses}};
         streams_.erase(it);
       }
-      out.emit(sid, in.header.t_capture, std::move(eos));
+      forward_end_of_stream(in, out, type(), counters);
       return;
     }
     default:

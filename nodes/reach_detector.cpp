@@ -1,5 +1,7 @@
 #include "nodes/reach_detector.hpp"
 
+#include "nodes/pipeline.hpp"
+
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -64,21 +66,14 @@ void ReachDetector::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEndOfStream: {
-      const auto* eos = in.get<EndOfStream>();
-      if (!eos) {
-        out.emit(in);
-        return;
-      }
-      EndOfStream copy = *eos;
+      std::vector<std::pair<std::string, std::int64_t>> counters = {{"events", 0}};
       auto it = streams_.find(id);
-      copy.counters["reach_detector.events"] = it == streams_.end() ? 0 : it->second.events;
-      if (it != streams_.end() && it->second.skipped > 0)
-        copy.counters["reach_detector.skipped_samples"] = it->second.skipped;
-      if (it != streams_.end()) streams_.erase(it);  // drops any unconfirmed rest
-      Envelope e = make_envelope(id, 0, in.header.t_capture, std::move(copy));
-      e.header.flags = in.header.flags;
-      e.header.t_emit = in.header.t_emit;
-      out.emit(std::move(e));
+      if (it != streams_.end()) {
+        counters = {{"events", it->second.events}};
+        if (it->second.skipped > 0) counters.push_back({"skipped_samples", it->second.skipped});
+        streams_.erase(it);  // drops any unconfirmed rest
+      }
+      forward_end_of_stream(in, out, type(), counters);
       return;
     }
     default: out.emit(in); return;

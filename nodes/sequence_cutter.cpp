@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include "nodes/pipeline.hpp"
 
 namespace pr {
 
@@ -160,15 +161,14 @@ void SequenceCutter::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEndOfStream: {
-      EndOfStream eos = *in.get<EndOfStream>();
+      std::vector<std::pair<std::string, std::int64_t>> counters;
       auto it = streams_.find(sid);
       if (it != streams_.end()) {
         cut_ready(sid, it->second, true, out);
-        eos.counters["sequence_cutter.sequences"] += it->second.sequences;
-        eos.counters["sequence_cutter.no_motion"] += it->second.no_motion;
+        counters = {{"sequences", it->second.sequences}, {"no_motion", it->second.no_motion}};
         streams_.erase(it);
       }
-      out.emit(sid, in.header.t_capture, std::move(eos));
+      forward_end_of_stream(in, out, type(), counters);
       return;
     }
     default:

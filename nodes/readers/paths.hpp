@@ -12,6 +12,15 @@ inline std::string first_existing(const std::filesystem::path& dir, std::initial
   return {};
 }
 
+/// A folder path without a trailing separator ("a/rec/" → "a/rec").
+inline std::filesystem::path folder(const std::filesystem::path& dir) {
+  const auto p = dir.lexically_normal();
+  return p.filename().empty() ? p.parent_path() : p;
+}
+
+/// A recording's id: its folder's name ("rec/" and "rec" both give "rec").
+inline std::string recording_name(const std::filesystem::path& dir) { return folder(dir).filename().string(); }
+
 /// `name` if absolute, else relative to `dir`.
 inline std::string resolve(const std::filesystem::path& dir, const std::string& name) {
   std::filesystem::path p(name);
