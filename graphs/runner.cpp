@@ -166,16 +166,18 @@ struct Stopwatch {
 };
 
 /// Releases one unit of a file's limiter when the last envelope carrying it is destroyed.
+template <class Item>
 struct Throttle {
-  Limiter* limiter = nullptr;
-  std::atomic<bool> alive{true};
+  flow::limiter_node<Item>* limiter = nullptr;
+  std::atomic<bool> alive{true};  // false once the graph is being torn down
 };
+template <class Item>
 struct ThrottleToken : FlowToken {
-  explicit ThrottleToken(std::shared_ptr<Throttle> t) : throttle(std::move(t)) {}
+  explicit ThrottleToken(std::shared_ptr<Throttle<Item>> t) : throttle(std::move(t)) {}
   ~ThrottleToken() override {
     if (throttle->alive) throttle->limiter->decrementer().try_put(flow::continue_msg());
   }
-  std::shared_ptr<Throttle> throttle;
+  std::shared_ptr<Throttle<Item>> throttle;
 };
 
 /// A Node inside a TBB body: the emitter stamps sequence numbers and puts to the output port.
@@ -193,7 +195,7 @@ struct SourceRunner {
   std::string stage;
   Profile* profile = nullptr;
   std::size_t index = 0;
-  std::shared_ptr<Throttle> throttle;
+  std::shared_ptr<Throttle<SourceItem>> throttle;
   bool ended = false;
   Counters* counters = nullptr;
 
@@ -219,7 +221,7 @@ struct SourceRunner {
       item.env = make_envelope(0, 0, 0, ErrorReport{source->name(), source->name(), ex.what(), false});
       ended = true;
     }
-    item.env.token = std::make_shared<ThrottleToken>(throttle);
+    item.env.token = std::make_shared<ThrottleToken<SourceItem>>(throttle);
     return item;
   }
 };
@@ -235,17 +237,6 @@ struct ChunkItem {
   std::shared_ptr<FlowToken> token;
 };
 using ChunkLimiter = flow::limiter_node<ChunkItem>;
-struct ChunkThrottle {
-  ChunkLimiter* limiter = nullptr;
-  std::atomic<bool> alive{true};
-};
-struct ChunkToken : FlowToken {
-  explicit ChunkToken(std::shared_ptr<ChunkThrottle> t) : throttle(std::move(t)) {}
-  ~ChunkToken() override {
-    if (throttle->alive) throttle->limiter->decrementer().try_put(flow::continue_msg());
-  }
-  std::shared_ptr<ChunkThrottle> throttle;
-};
 
 struct ParallelRunner {
   ParallelSource* source = nullptr;
@@ -255,7 +246,7 @@ struct ParallelRunner {
   std::size_t merge_index = 0;
   std::size_t next_index = 0;
   bool ended = false;
-  std::shared_ptr<ChunkThrottle> throttle;
+  std::shared_ptr<Throttle<ChunkItem>> throttle;
   Counters* counters = nullptr;
   std::unique_ptr<flow::input_node<ChunkItem>> input;
   std::unique_ptr<ChunkLimiter> limiter;
@@ -270,7 +261,7 @@ struct Built {
   std::vector<std::unique_ptr<ParallelRunner>> parallel;
   std::vector<std::unique_ptr<flow::input_node<SourceItem>>> inputs;
   std::vector<std::unique_ptr<Limiter>> limiters;
-  std::vector<std::shared_ptr<Throttle>> throttles;
+  std::vector<std::shared_ptr<Throttle<SourceItem>>> throttles;
   std::vector<std::unique_ptr<SourceRunner>> source_runners;
   std::vector<std::unique_ptr<MergeNode>> merges;
   std::vector<std::unique_ptr<StreamMerger>> mergers;
@@ -305,7 +296,7 @@ SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   runner->counters = &b.counters;
   runner->profile = &b.profile;
   runner->stage = "read " + runner->source->name();
-  runner->throttle = std::make_shared<Throttle>();
+  runner->throttle = std::make_shared<Throttle<SourceItem>>();
   b.limiters.push_back(std::make_unique<Limiter>(b.g, in_flight));
   runner->throttle->limiter = b.limiters.back().get();
   b.throttles.push_back(runner->throttle);
@@ -328,7 +319,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->read_stage = "read " + r->source->name();
   r->parse_stage = "parse " + r->source->name() + " (parallel)";
   r->order_stage = "order " + r->source->name();
-  r->throttle = std::make_shared<ChunkThrottle>();
+  r->throttle = std::make_shared<Throttle<ChunkItem>>();
   ParallelRunner* p = r.get();
   r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p](tbb::flow_control& fc) {
     ChunkItem item;
@@ -351,7 +342,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
     item.last = !more || item.raw->last || !item.raw->read_error.empty();
     if (!more && item.raw->read_error.empty()) item.raw.reset();  // an empty end marker
     p->ended = item.last;
-    item.token = std::make_shared<ChunkToken>(p->throttle);
+    item.token = std::make_shared<ThrottleToken<ChunkItem>>(p->throttle);
     return item;
   });
   r->limiter = std::make_unique<ChunkLimiter>(b.g, in_flight);
