@@ -23,22 +23,8 @@ std::string csv_file(const std::string& name, const std::string& text) {
   return path;
 }
 
-// Runs f and returns the DataError's what(); fails if nothing (or something else) is thrown.
-template <class F>
-std::string data_error(F&& f) {
-  try {
-    f();
-  } catch (const DataError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a DataError: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "no DataError thrown";
-  return {};
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+using test::contains;
+using test::data_error;
 
 // Columns are found by name whatever their order; fields are returned by that index.
 TEST(Csv, ColumnsByHeaderNameInAnyOrder) {

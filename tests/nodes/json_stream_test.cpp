@@ -46,19 +46,7 @@ std::vector<Element> read_all(const std::string& path, const std::string& key) {
   return out;
 }
 
-template <class F>
-std::string data_error(F&& f) {
-  try {
-    f();
-  } catch (const DataError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a DataError: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "no DataError thrown";
-  return {};
-}
+using test::data_error;
 
 // ================================================================== JsonArrayStream
 

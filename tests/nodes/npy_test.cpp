@@ -44,21 +44,8 @@ std::vector<std::string> files_in(const std::string& dir) {
   return out;
 }
 
-template <class F>
-std::string data_error(F&& f) {
-  try {
-    f();
-  } catch (const DataError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a DataError: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "no DataError thrown";
-  return {};
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+using test::contains;
+using test::data_error;
 
 // A valid f4 file with the given header dict and `n` floats of data.
 std::string npy_with_dict(const std::string& dict, std::size_t n) {

@@ -4,6 +4,9 @@
 #include <string>
 #include <vector>
 
+#include <gtest/gtest.h>
+
+#include "nodes/io/csv.hpp"
 #include "nodes/node.hpp"
 #include "nodes/pipeline.hpp"
 
@@ -41,6 +44,23 @@ template <class T>
 Envelope env(T&& body, StreamId stream = 1, TimeNs t = 0) {
   return make_envelope(stream, 0, t, std::forward<T>(body));
 }
+
+/// Runs f and returns the DataError's what(); fails the test if nothing, or something else, is thrown.
+template <class F>
+std::string data_error(F&& f) {
+  try {
+    f();
+  } catch (const DataError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a DataError: " << e.what();
+    return {};
+  }
+  ADD_FAILURE() << "no DataError thrown";
+  return {};
+}
+
+inline bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 void write_text(const std::string& path, const std::string& text);
 std::string read_text(const std::string& path);
