@@ -1,11 +1,38 @@
 // primereach — curate gaze-primed pick/put motion from egocentric recordings.
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <unistd.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include "app/cli.hpp"
 
+namespace {
+
+// Commands that need libtorch live in primereach-model, next to this binary.
+bool is_model_command(int argc, char** argv) {
+  if (argc < 2) return false;
+  const std::string a = argv[1];
+  if (a == "train" || a == "generate") return true;
+  return a == "bench" && argc >= 3 && (std::strcmp(argv[2], "model") == 0 || std::strcmp(argv[2], "features") == 0);
+}
+
+int run_model_binary(char** argv) {
+  std::error_code ec;
+  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  const std::string model = (ec ? std::filesystem::path(argv[0]).parent_path() : self.parent_path()) / "primereach-model";
+  execv(model.c_str(), argv);
+  std::fprintf(stderr, "primereach: cannot run %s (%s); build it with the model library\n", model.c_str(),
+               std::strerror(errno));
+  return 70;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  if (is_model_command(argc, argv)) return run_model_binary(argv);
   // Logs go to stderr; data and tables go to files and stdout.
   auto logger = spdlog::stderr_color_mt("primereach");
   spdlog::set_default_logger(logger);

@@ -1,0 +1,27 @@
+// primereach-model — the commands that need libtorch (started by `primereach` for them).
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "app/model/commands.hpp"
+
+int main(int argc, char** argv) {
+  auto logger = spdlog::stderr_color_mt("primereach");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("%^[%l]%$ %v");
+  if (const char* lvl = std::getenv("PRIMEREACH_LOG")) spdlog::set_level(spdlog::level::from_str(lvl));
+  CLI::App app{"primereach (model commands)"};
+  app.require_subcommand(1);
+  int rc = 0;
+  auto* bench = app.add_subcommand("bench", "benchmarks that need libtorch");
+  bench->require_subcommand(1);
+  pr::model_cli::add_bench_features(*bench, rc);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    int code = app.exit(e);
+    return code == 0 ? 0 : 64;
+  }
+  return rc;
+}
