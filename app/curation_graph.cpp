@@ -66,6 +66,7 @@ GraphSpec curation_graph(const CurateOptions& o) {
     p.set("min_movement_m", num(o.min_movement_m));
     full.nodes.push_back({"sequence_cutter", p});
   }
+  full.nodes.push_back({"feature_encoder", {}});
   {
     Params p;
     p.set("out", o.out.empty() ? std::string("unused") : o.out);

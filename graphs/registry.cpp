@@ -6,6 +6,7 @@
 #include "nodes/bvh_reader.hpp"
 #include "nodes/dataset_writer.hpp"
 #include "nodes/event_log.hpp"
+#include "nodes/feature_encoder.hpp"
 #include "nodes/gaze_csv_writer.hpp"
 #include "nodes/gaze_projector.hpp"
 #include "nodes/hdepic_reader.hpp"
@@ -127,6 +128,10 @@ Registry::Registry() {
             "BodyBatch, Prime", "Sequence or Discard per prime, the rest",
             {{"fps", "20"}, {"lead_s", "2"}, {"min_movement_m", "0.2"}, {"max_gap_s", "0.25"}, {"keep_s", "20"}}},
            factory<SequenceCutter>());
+  add_node({"feature_encoder", "", "canonical frame, 263-dim HumanML3D features and the P&R conditions per sequence",
+            "Sequence", "Sequence (canonical, with features and conditions), the rest",
+            {{"retarget", "false — HumanML3D uniform skeleton first"}, {"fix_facing_bug", "false — legacy IK facing"}}},
+           factory<FeatureEncoder>());
   add_node({"gaze_csv_writer", "", "writes world gaze rays as CSV (t_s,ox,oy,oz,dx,dy,dz,depth_m)",
             "GazeRayBatch", "everything (pass-through)", {{"file", "required — {recording} is replaced"}}},
            factory<GazeCsvWriter>());

@@ -161,7 +161,8 @@ struct PayloadWriter {
     std::vector<double> joints;
     joints.reserve(s.joints.size() * kBodyJoints * 3);
     for (const auto& f : s.joints) for (const auto& j : f) put_vec3(joints, j);
-    pk.pack_map(12);
+    // The feature encoder's fields are written only when present: older encodings stay as they were.
+    pk.pack_map(s.canonical ? 16 : 12);
     key(pk, "id"); pk.pack(s.id);
     key(pk, "dataset"); pk.pack(s.dataset);
     key(pk, "recording"); pk.pack(s.recording);
@@ -174,6 +175,14 @@ struct PayloadWriter {
     key(pk, "n_joint_frames"); pk.pack_uint64(s.joints.size());
     put_column(pk, "joints", joints);
     key(pk, "text"); pk.pack(s.text);
+    if (s.canonical) {
+      key(pk, "canonical_transform");
+      pk.pack_array(7);
+      for (double v : s.canonical_transform) pk.pack_double(v);
+      key(pk, "n_features"); pk.pack_uint64(s.features.size());
+      put_column(pk, "features", s.features);
+      put_column(pk, "conditions", s.conditions);
+    }
   }
   void operator()(const EndOfStream& e) {
     pk.pack_map(3);
@@ -527,6 +536,15 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       for (std::size_t f = 0; f < frames; ++f)
         for (int j = 0; j < kBodyJoints; ++j) s.joints[f][j] = vec3_at(joints, f * kBodyJoints + j);
       s.text = m.str("text");
+      if (const auto* ct = m.find("canonical_transform")) {
+        auto v = doubles(*ct, 7, m.where("canonical_transform"));
+        s.canonical = true;
+        std::copy(v.begin(), v.end(), s.canonical_transform.begin());
+        const std::uint64_t nf = m.u64("n_features");
+        if (nf > bytes / 8 + 1) fail(ctx + ": feature count exceeds the payload size");
+        s.features = m.column<double>("features", nf);
+        s.conditions = m.column<double>("conditions", 201);
+      }
       return s;
     }
     case MsgType::kEndOfStream: {

@@ -2,6 +2,7 @@
 // Payloads carried by envelopes. Sample payloads are batches: one message holds a run of
 // samples of one kind from one stream, in time order, so the graph's per-message cost is
 // paid once per batch, not once per sample.
+#include <array>
 #include <map>
 #include <string>
 #include <variant>
@@ -143,6 +144,12 @@ struct Sequence {
   std::int32_t n_frames = 0;     // N = e − s + 1
   std::vector<BodyPose> joints;  // n_frames + 2 frames (empty without a body)
   std::string text;
+  // Set by the feature encoder: joints and target are then in the sequence's canonical frame
+  // (skeleton-and-features.md §3.1), p_canonical = qrot(q0, p_world − (ox, floor, oz)).
+  bool canonical = false;
+  std::array<double, 7> canonical_transform{};  // floor, ox, oz, q0 (w, x, y, z)
+  std::vector<double> features;                 // n_frames × 263 (de-normalised)
+  std::vector<double> conditions;               // 201: x¹ (66), x¹ − x⁰ (66), x^N (66), o (3)
   bool operator==(const Sequence&) const = default;
 };
 

@@ -112,6 +112,11 @@ torch::Tensor joints_to_features(const torch::Tensor& joints, bool fix_facing_bu
   auto r = qbetween(fwd, unit_z.expand({B, T, 3}));                                            // [B, T, 4]
   auto identity = torch::tensor({1.0, 0.0, 0.0, 0.0}, opt).expand({B, 1, 4});
   r = torch::cat({identity, r.index({Slice(), Slice(1, T)})}, 1);
+  // qfix: keep the sign continuous along time (a running product of the dot-product signs).
+  auto dots = (r.index({Slice(), Slice(1, T)}) * r.index({Slice(), Slice(0, T - 1)})).sum(-1);
+  auto flips = torch::where(dots < 0, -torch::ones_like(dots), torch::ones_like(dots));
+  auto sign = torch::cat({torch::ones({B, 1}, opt), torch::cumprod(flips, 1)}, 1);
+  r = r * sign.unsqueeze(-1);
 
   // Swing-only IK per chain (§3.5) → 6-D rotations of joints 1..21.
   std::vector<torch::Tensor> local(22);

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include "nodes/io/atomic_file.hpp"
+#include "nodes/feature_encoder.hpp"
 #include "nodes/io/npy.hpp"
 
 namespace fs = std::filesystem;
@@ -107,6 +108,8 @@ void DatasetWriter::ensure_staging() {
   fs::remove_all(staging_, ec);
   fs::create_directories(fs::path(staging_) / "joints");
   fs::create_directories(fs::path(staging_) / "context");
+  fs::create_directories(fs::path(staging_) / "features");
+  fs::create_directories(fs::path(staging_) / "conditions");
   spill_ = open_or_throw((fs::path(staging_) / ".index-entries.jsonl").string(), "w+b");
   discarded_csv_ = open_or_throw((fs::path(staging_) / "discarded.csv").string(), "wb");
   put(discarded_csv_, "dataset,recording,key,action,t_event_s,stage,reason\n", staging_);
@@ -128,6 +131,14 @@ void DatasetWriter::write_sequence(const Sequence& s) {
     std::vector<BodyPose> ctx = {s.joints.front(), s.joints.back()};
     auto c = frames_f32(ctx, 0, 2);
     write_npy_f32((fs::path(staging_) / "context" / (s.id + ".npy")).string(), {2, kBodyJoints, 3}, c.data());
+  }
+  if (s.canonical && !s.features.empty()) {
+    const std::size_t n = s.features.size() / motion::kFeatureDim;
+    std::vector<float> f(s.features.begin(), s.features.end()), c(s.conditions.begin(), s.conditions.end());
+    write_npy_f32((fs::path(staging_) / "features" / (s.id + ".npy")).string(), {n, motion::kFeatureDim}, f.data());
+    write_npy_f32((fs::path(staging_) / "conditions" / (s.id + ".npy")).string(), {c.size()}, c.data());
+    motion::Features rows = Eigen::Map<const motion::Features>(s.features.data(), static_cast<Eigen::Index>(n), motion::kFeatureDim);
+    feature_stats_[s.dataset + "/" + s.recording].add(rows);
   }
   json t = {{"center", vec(s.event.target.center)}};
   if (s.event.target.has_box) {
@@ -151,6 +162,13 @@ void DatasetWriter::write_sequence(const Sequence& s) {
             {"target", t},
             {"text", s.text},
             {"prime_gap_s", st.prime_gap_s}};
+  j["frame"] = s.canonical ? "canonical" : "world";
+  if (s.canonical) {
+    const auto& c = s.canonical_transform;
+    j["canonical_transform"] = {{"floor", c[0]}, {"origin_xz", {c[1], c[2]}}, {"q0_wxyz", {c[3], c[4], c[5], c[6]}}};
+    j["features"] = "features/" + s.id + ".npy";
+    j["conditions"] = "conditions/" + s.id + ".npy";
+  }
   if (s.n_frames > 0) {
     j["joints"] = "joints/" + s.id + ".npy";
     j["context"] = "context/" + s.id + ".npy";
@@ -232,10 +250,15 @@ void DatasetWriter::finish(Emitter&) {
   const std::string index_tmp = temp_name_for(index_path);
   std::FILE* idx = open_or_throw(index_tmp, "wb");
   try {
+    json layout = json::object();
+    for (const auto& c : kConditionSlices) layout[c.name] = {c.begin, c.end};
     put(idx, fmt::format("{{\"format\":\"primereach-dataset\",\"version\":1,\"fps\":20,\"frame\":{},"
-                         "\"split_seed\":{},\"train_fraction\":{},\n\"sequences\":[\n",
-                         json("Y-up world metres; joints/<id>.npy are frames s..e, context/<id>.npy frames s-1 and e+1").dump(),
-                         seed_, json(train_fraction_).dump()),
+                         "\"split_seed\":{},\"train_fraction\":{},\"conditions_layout\":{},\n\"sequences\":[\n",
+                         json("metres, Y up; per sequence 'frame' says world or canonical (then 'canonical_transform' maps "
+                              "world p to qrot(q0, p - (ox, floor, oz))); joints/<id>.npy are frames s..e, context/<id>.npy "
+                              "frames s-1 and e+1")
+                             .dump(),
+                         seed_, json(train_fraction_).dump(), layout.dump()),
         index_tmp);
     std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
     std::fflush(spill_);
@@ -315,6 +338,25 @@ void DatasetWriter::finish(Emitter&) {
                                    "prime gap = t_e − t_p, movements = max displacement from the first frame"},
                     {"datasets", stats}};
   write_file_atomic((fs::path(staging_) / "stats.json").string(), stats_doc.dump(1) + "\n");
+
+  // Mean/Std of the features over the train split (all sequences if no train split has any).
+  motion::FeatureStats train, all_rows;
+  for (const auto& [key, st] : feature_stats_) {
+    const auto slash = key.find('/');
+    all_rows.merge(st);
+    if (split[key.substr(0, slash)][key.substr(slash + 1)] == "train") train.merge(st);
+  }
+  const motion::FeatureStats& used = train.rows() > 0 ? train : all_rows;
+  if (used.rows() > 0) {
+    const auto m = used.mean(), sd = used.std_grouped();
+    const std::vector<float> mf(m.begin(), m.end()), sf(sd.begin(), sd.end());
+    write_npy_f32((fs::path(staging_) / "Mean.npy").string(), {mf.size()}, mf.data());
+    write_npy_f32((fs::path(staging_) / "Std.npy").string(), {sf.size()}, sf.data());
+    write_file_atomic((fs::path(staging_) / "mean_std.json").string(),
+                      json{{"split", train.rows() > 0 ? "train" : "all"}, {"rows", used.rows()},
+                           {"std", "population std per dimension, then averaged within each of the 7 slices (HumanML3D)"}}
+                              .dump(1) + "\n");
+  }
 
   // Swap the finished folder into place.
   std::error_code ec;

@@ -6,6 +6,10 @@
 //   index.json         {"sequences": [...], "discarded": {reason: count}, "recordings": [...], ...}
 //   joints/<id>.npy    (N,22,3) float32, frames s..e, Y-up metres (numpy-loadable)
 //   context/<id>.npy   (2,22,3) float32, frames s−1 and e+1 (initial velocity, features)
+//   features/<id>.npy  (N,263) float32 HumanML3D features, conditions/<id>.npy (201,) float32
+//                      [x¹, x¹ − x⁰, x^N, o] — when a feature_encoder ran (joints and target are
+//                      then in each sequence's canonical frame, index.json says which)
+//   Mean.npy, Std.npy  (263,) float32 over the train split's features (Std group-averaged)
 //   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason
 //   stats.json         the paper's Table 1 per dataset (mean ± std), also printed
 // Everything is written into `out`.partial-<pid> and renamed into place at the end, so `out` is
@@ -21,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "nodes/motion/motion.hpp"
 #include "nodes/node.hpp"
 
 namespace pr {
@@ -77,6 +82,7 @@ class DatasetWriter : public Node {
     std::map<std::string, std::int64_t> counters;
     bool ended = false;
   };
+  std::map<std::string, motion::FeatureStats> feature_stats_;  // by "dataset/recording"
 
   void ensure_staging();
   void write_sequence(const Sequence& s);

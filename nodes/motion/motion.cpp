@@ -204,10 +204,21 @@ Features joints_to_features(const Frames& world, const FeatureOptions& o, Canoni
   const Frames g = c.frames(src);  // global_positions
 
   const LocalRotations q = inverse_kinematics(g, /*smooth_forward=*/true, o.fix_facing_bug);
+  // HumanML3D's qfix: the root quaternions keep a continuous sign, or the angular velocity
+  // asin(dq.y) jumps where the facing passes ±180° from the start. (The 6-D rotations do not
+  // depend on the sign.)
+  std::vector<Q> root(T);
+  root[0] = q[0][0];
+  for (std::size_t t = 1; t < T; ++t) {
+    Q r = q[t][0];
+    const Q& p = root[t - 1];
+    if (r.w * p.w + r.x * p.x + r.y * p.y + r.z * p.z < 0) r = {-r.w, -r.x, -r.y, -r.z};
+    root[t] = r;
+  }
   Features f(static_cast<Eigen::Index>(T - 1), kFeatureDim);
   for (std::size_t t = 0; t + 1 < T; ++t) {
-    const Q& r = q[t][0];
-    const Q& r_next = q[t + 1][0];
+    const Q& r = root[t];
+    const Q& r_next = root[t + 1];
     auto row = f.row(static_cast<Eigen::Index>(t));
     // Root: angular velocity (half the yaw change), linear velocity in the facing of t+1, height.
     const Q dq = qmul(r_next, qinv(r));

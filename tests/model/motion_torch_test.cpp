@@ -80,6 +80,21 @@ TEST(MotionTorch, InverseMatchesEigenInverse) {
   EXPECT_LE((joints_to_features(both, true)[0] - to_tensor(motion::joints_to_features(j, fixed))).abs().max().item<double>(), 1e-9);
 }
 
+TEST(MotionTorch, InverseThroughAFullTurnMatchesEigen) {
+  motion::Frames f;
+  for (int t = 0; t < 80; ++t) {
+    const double a = 2 * M_PI * t / 60.0;
+    BodyPose p;
+    p[0] = Vec3(0, 0.9, 0);
+    for (const auto& chain : motion::kChains)
+      for (std::size_t k = 1; k < chain.size(); ++k) p[chain[k]] = p[chain[k - 1]] + motion::kTargetOffsets[chain[k]];
+    for (auto& j : p) j = Eigen::AngleAxisd(a, Vec3::UnitY()) * j + Vec3(std::sin(a), 0, std::cos(a));
+    f.push_back(p);
+  }
+  auto t = joints_to_features(to_tensor(f).unsqueeze(0))[0];
+  EXPECT_LE((t - to_tensor(motion::joints_to_features(f))).abs().max().item<double>(), 1e-9);
+}
+
 TEST(MotionTorch, GradientMatchesFiniteDifferences) {
   torch::manual_seed(7);
   const int N = 6;

@@ -221,6 +221,28 @@ TEST(Motion, RoundTripOnBandaiAndCmuClips) {
   }
 }
 
+// Turning a full circle: the root quaternion's sign is kept continuous (HumanML3D's qfix), or the
+// angular velocity would jump where the facing passes ±180°.
+Frames full_turn() {
+  const BodyPose r = rest_pose();
+  Frames f;
+  for (int t = 0; t < 80; ++t) {
+    const double a = 2 * M_PI * t / 60.0;
+    const Eigen::Matrix3d rot = Eigen::AngleAxisd(a, Vec3::UnitY()).toRotationMatrix();
+    BodyPose p;
+    for (int j = 0; j < kJoints; ++j) p[j] = rot * r[j] + Vec3(std::sin(a), 0, std::cos(a));
+    f.push_back(p);
+  }
+  return f;
+}
+
+TEST(Motion, RoundTripThroughAFullTurn) {
+  const Frames f = full_turn();
+  Canonical c;
+  const Features feats = joints_to_features(f, {}, &c);
+  EXPECT_LT(max_joint_error(features_to_joints(feats), c.frames(f), 79), 1e-9);
+}
+
 TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
   NEED_DATA();
   Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
