@@ -30,7 +30,16 @@ torch::Tensor qbetween(const torch::Tensor& a, const torch::Tensor& b) {
   auto v = torch::cross(a, b, -1);
   auto w = torch::sqrt((a * a).sum(-1, true) * (b * b).sum(-1, true)) + (a * b).sum(-1, true);
   auto q = torch::cat({w, v}, -1);
-  return q / q.norm(2, -1, true);
+  auto n = q.norm(2, -1, true);
+  // Antiparallel: half a turn about a × x̂ (or a × ŷ), as the Eigen version.
+  auto ax = torch::cross(a, torch::tensor({1.0, 0.0, 0.0}, a.options()).expand_as(a), -1);
+  auto ay = torch::cross(a, torch::tensor({0.0, 1.0, 0.0}, a.options()).expand_as(a), -1);
+  auto a2 = (a * a).sum(-1, true);
+  auto axis = torch::where((ax * ax).sum(-1, true) < 1e-12 * a2, ay, ax);
+  axis = axis / axis.norm(2, -1, true).clamp_min(1e-300);
+  auto half_turn = torch::cat({torch::zeros_like(w), axis}, -1);
+  auto degenerate = n < 1e-12 * (a2 + (b * b).sum(-1, true)) + 1e-300;
+  return torch::where(degenerate, half_turn, q / n.clamp_min(1e-300));
 }
 
 torch::Tensor features_to_joints(const torch::Tensor& f) {

@@ -51,6 +51,14 @@ Q qbetween(const Vec3& a, const Vec3& b) {
   const Vec3 v = a.cross(b);
   const double w = std::sqrt(a.squaredNorm() * b.squaredNorm()) + a.dot(b);
   const double n = std::sqrt(w * w + v.squaredNorm());
+  if (n < 1e-12 * (a.squaredNorm() + b.squaredNorm()) + 1e-300) {
+    // Antiparallel (HumanML3D gives NaN here): half a turn about an axis perpendicular to a,
+    // chosen as a × x̂ (or a × ŷ when a is along x).
+    Vec3 axis = a.cross(Vec3::UnitX());
+    if (axis.squaredNorm() < 1e-12 * a.squaredNorm()) axis = a.cross(Vec3::UnitY());
+    axis.normalize();
+    return {0, axis.x(), axis.y(), axis.z()};
+  }
   return {w / n, v.x() / n, v.y() / n, v.z() / n};
 }
 

@@ -35,7 +35,7 @@ struct Q {
 Q qmul(const Q& a, const Q& b);  // Hamilton product a ⊗ b
 Q qinv(const Q& q);              // (w, −x, −y, −z)
 Vec3 qrot(const Q& q, const Vec3& v);
-Q qbetween(const Vec3& a, const Vec3& b);  // rotation taking direction a to direction b
+Q qbetween(const Vec3& a, const Vec3& b);  // rotation taking direction a to direction b (antiparallel: a half turn)
 Eigen::Matrix3d qmatrix(const Q& q);
 std::array<double, 6> cont6d(const Q& q);  // first two columns of the rotation matrix
 Eigen::Matrix3d from_cont6d(const std::array<double, 6>& c);

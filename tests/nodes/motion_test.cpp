@@ -240,7 +240,16 @@ TEST(Motion, RoundTripThroughAFullTurn) {
   const Frames f = full_turn();
   Canonical c;
   const Features feats = joints_to_features(f, {}, &c);
+  EXPECT_TRUE(feats.allFinite());  // frame 30 faces exactly backwards: antiparallel bones
   EXPECT_LT(max_joint_error(features_to_joints(feats), c.frames(f), 79), 1e-9);
+  // The 6-D rotations still describe the bones: rotating the rest direction gives the bone.
+  const LocalRotations q = inverse_kinematics(c.frames(f), true, false);
+  for (int t : {29, 30, 31}) {
+    Q r = q[t][0];
+    for (int j : {3, 6, 9}) r = qmul(r, q[t][j]);
+    const Vec3 bone = (c.frames(f)[t][9] - c.frames(f)[t][6]).normalized();
+    EXPECT_LT((qrot(r, kRawOffsets[9]) - bone).norm(), 1e-9) << t;
+  }
 }
 
 TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
