@@ -18,5 +18,6 @@ void add_scenario(CLI::App& app, int& rc);
 void add_demo(CLI::App& app, int& rc);
 void add_bench(CLI::App& app, int& rc);
 void add_doctor(CLI::App& app, int& rc);
+void add_motion_commands(CLI::App& app, int& rc);
 
 }  // namespace pr::cli

@@ -1,5 +1,7 @@
 #include "nodes/readers/bvh.hpp"
 
+#include "nodes/motion/motion.hpp"
+
 #include <fmt/format.h>
 
 #include <Eigen/Geometry>
@@ -353,6 +355,9 @@ bool is_ancestor(const Skeleton& s, int a, int j) {
 }  // namespace
 
 Kind detect_kind(const Skeleton& s) {
+  bool smpl = true;
+  for (const char* n : motion::kJointNames) smpl = smpl && s.find(n) >= 0;
+  if (smpl) return Kind::kSmpl22;
   if (has_all(s, kBandai, kBandaiExtra)) return Kind::kBandai;
   if (has_all(s, kCmu, kCmuExtra)) return Kind::kCmu;
   return Kind::kOther;
@@ -362,6 +367,7 @@ const char* dataset_name(Kind k) {
   switch (k) {
     case Kind::kBandai: return "bandai";
     case Kind::kCmu: return "cmu";
+    case Kind::kSmpl22: return "primereach";
     case Kind::kOther: break;
   }
   return "bvh";
@@ -371,6 +377,7 @@ double default_scale(Kind k) {
   switch (k) {
     case Kind::kBandai: return 0.01;        // centimetres
     case Kind::kCmu: return 0.0254 / 0.45;  // CMU ASF length unit (inches / 0.45)
+    case Kind::kSmpl22: return 1.0;         // written in metres
     case Kind::kOther: break;
   }
   return 0.0;
@@ -473,6 +480,13 @@ JointMap map_joints(const Skeleton& s, const std::string& path) {
   switch (detect_kind(s)) {
     case Kind::kBandai: return map_table(s, Kind::kBandai, kBandai);
     case Kind::kCmu: return map_table(s, Kind::kCmu, kCmu);
+    case Kind::kSmpl22: {
+      JointMap m;
+      m.kind = Kind::kSmpl22;
+      for (int i = 0; i < kBodyJoints; ++i) m.src[i] = {s.find(motion::kJointNames[i]), s.find(motion::kJointNames[i])};
+      m.head = s.find("head");
+      return m;
+    }
     case Kind::kOther: break;
   }
   return map_joints_structural(s, path);

@@ -62,9 +62,9 @@ struct Fk {
 };
 void forward_kinematics(const Skeleton& s, const double* values, double scale, Fk& out);
 
-enum class Kind { kBandai, kCmu, kOther };
+enum class Kind { kBandai, kCmu, kSmpl22, kOther };  // kSmpl22: primereach's own export (joints2bvh)
 Kind detect_kind(const Skeleton& s);
-const char* dataset_name(Kind k);  // "bandai", "cmu", "bvh"
+const char* dataset_name(Kind k);  // "bandai", "cmu", "primereach", "bvh"
 /// Metres per BVH unit for a known skeleton: Bandai cm → 0.01, CMU → 0.0254/0.45; 0 if unknown.
 double default_scale(Kind k);
 
