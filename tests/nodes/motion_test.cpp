@@ -171,6 +171,16 @@ TEST(Motion, InverseReproducesHumanMl3dFeatures) {
         worst[s] = std::max(worst[s], std::abs(f(t, d) - ref(t, d)));
   for (std::size_t s = 0; s < kSlices.size(); ++s)
     EXPECT_LE(worst[s], 1e-4) << "slice " << kSlices[s].begin << ".." << kSlices[s].end;
+  // Past row 88 the smoothed facing differs (it sees the shorter clip's end): the dims that depend
+  // on the per-frame facing r_t differ, the others do not.
+  std::array<double, 7> late{};
+  for (Eigen::Index t = 89; t < 169; ++t)
+    for (std::size_t s = 0; s < kSlices.size(); ++s)
+      for (int d = kSlices[s].begin; d < kSlices[s].end; ++d) late[s] = std::max(late[s], std::abs(f(t, d) - ref(t, d)));
+  std::printf("rows 89..168, per slice: %.2e %.2e %.2e %.2e %.2e %.2e %.2e\n", late[0], late[1], late[2], late[3], late[4],
+              late[5], late[6]);
+  EXPECT_LE(late[2], 1e-5);  // root height does not depend on the facing
+  EXPECT_LE(late[6], 0.0);   // nor do the foot contacts
   std::printf("max |g⁻¹(new_joints) − new_joint_vecs| over rows 0..88, per slice: %.2e %.2e %.2e %.2e %.2e %.2e %.2e\n",
               worst[0], worst[1], worst[2], worst[3], worst[4], worst[5], worst[6]);
 }
@@ -191,10 +201,11 @@ TEST(Motion, FeaturesAreInvariantToYawAndTranslation) {
 TEST(Motion, RoundTripOnBandaiAndCmuClips) {
   NEED_DATA();
   const std::string root = test::data_dir() + "/mocap";
-  std::vector<std::string> files = {root + "/cmu/131_01.bvh", root + "/cmu/131_03.bvh"};
-  int bandai = 0;
+  std::vector<std::string> files = {root + "/cmu/131_01.bvh", root + "/cmu/131_02.bvh", root + "/cmu/131_03.bvh"};
   for (const auto& e : std::filesystem::directory_iterator(root + "/bandai/dataset-1/data"))
-    if (e.path().extension() == ".bvh" && bandai++ < 6) files.push_back(e.path().string());
+    if (e.path().extension() == ".bvh") files.push_back(e.path().string());
+  ASSERT_EQ(files.size(), 177u);
+  double worst = 0;
   for (const auto& file : files) {
     Params p;
     p.set("path", file);
@@ -217,8 +228,11 @@ TEST(Motion, RoundTripOnBandaiAndCmuClips) {
     const Features feats = joints_to_features(f, {}, &c);
     const Frames back = features_to_joints(feats);
     const Frames canonical = c.frames(f);
-    EXPECT_LE(max_joint_error(back, canonical, back.size()), 1e-4) << file;
+    const double e = max_joint_error(back, canonical, back.size());
+    worst = std::max(worst, e);
+    EXPECT_LE(e, 1e-4) << file;
   }
+  std::printf("g(g⁻¹(X)) vs canonical X over 174 Bandai-Namco and 3 CMU clips: max joint error %.2e m\n", worst);
 }
 
 // Turning a full circle: the root quaternion's sign is kept continuous (HumanML3D's qfix), or the
