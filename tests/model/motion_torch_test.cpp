@@ -29,14 +29,6 @@ torch::Tensor to_tensor(const Frames& fr) {
   return t;
 }
 
-Frames hml_joints() {
-  auto a = read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy");
-  Frames f(a.shape[0]);
-  for (std::size_t t = 0; t < f.size(); ++t)
-    for (int j = 0; j < 22; ++j) f[t][j] = Vec3(a.data[(t * 22 + j) * 3], a.data[(t * 22 + j) * 3 + 1], a.data[(t * 22 + j) * 3 + 2]);
-  return f;
-}
-
 TEST(MotionTorch, GMatchesHumanMl3dAndEigen) {
   if (!test::has_data()) GTEST_SKIP();
   auto vecs = read_npy(test::data_dir() + "/humanml3d/new_joint_vecs/012314.npy");
@@ -44,7 +36,7 @@ TEST(MotionTorch, GMatchesHumanMl3dAndEigen) {
   for (int r = 0; r < 170; ++r)
     for (int d = 0; d < 263; ++d) f(r, d) = vecs.data[r * 263 + d];
   auto g = features_to_joints(to_tensor(f));
-  auto ref = to_tensor(hml_joints());
+  auto ref = to_tensor(test::humanml3d_clip());
   EXPECT_LE((g - ref).abs().max().item<double>(), 1e-5);
   auto eig = to_tensor(motion::features_to_joints(f));
   EXPECT_LE((g - eig).abs().max().item<double>(), 1e-12);
@@ -64,7 +56,7 @@ TEST(MotionTorch, BatchedEqualsOneByOne) {
 
 TEST(MotionTorch, InverseMatchesEigenInverse) {
   if (!test::has_data()) GTEST_SKIP();
-  const Frames j = hml_joints();
+  const Frames j = test::humanml3d_clip();
   auto t = to_tensor(j).unsqueeze(0);
   // A second clip in the batch: the same motion turned and moved (features must be equal).
   auto rot = torch::tensor({{std::cos(0.7), 0.0, std::sin(0.7)}, {0.0, 1.0, 0.0}, {-std::sin(0.7), 0.0, std::cos(0.7)}},

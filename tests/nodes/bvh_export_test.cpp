@@ -13,14 +13,6 @@
 namespace pr::motion {
 namespace {
 
-Frames hml_clip() {
-  auto a = read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy");
-  Frames f(a.shape[0]);
-  for (std::size_t t = 0; t < f.size(); ++t)
-    for (int j = 0; j < 22; ++j) f[t][j] = Vec3(a.data[(t * 22 + j) * 3], a.data[(t * 22 + j) * 3 + 1], a.data[(t * 22 + j) * 3 + 2]);
-  return f;
-}
-
 std::vector<BodySample> read_back(const std::string& path) {
   Params p;
   p.set("path", path);
@@ -31,7 +23,7 @@ std::vector<BodySample> read_back(const std::string& path) {
 
 TEST(BvhExport, HumanMl3dMotionComesBackExactly) {
   if (!test::has_data()) GTEST_SKIP();
-  const Frames f = hml_clip();
+  const Frames f = test::humanml3d_clip();
   const std::string path = test::temp_dir("bvh_export") + "/clip.bvh";
   write_bvh(path, f, 20.0);
   EXPECT_NE(test::read_text(path).find("Frame Time: 0.050000"), std::string::npos);

@@ -14,14 +14,6 @@
 namespace pr {
 namespace {
 
-motion::Frames hml_clip() {
-  auto a = read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy");
-  motion::Frames f(a.shape[0]);
-  for (std::size_t t = 0; t < f.size(); ++t)
-    for (int j = 0; j < 22; ++j) f[t][j] = Vec3(a.data[(t * 22 + j) * 3], a.data[(t * 22 + j) * 3 + 1], a.data[(t * 22 + j) * 3 + 2]);
-  return f;
-}
-
 // A sequence of frames s−1 .. e+1 taken from the clip, placed somewhere in a world.
 Sequence sequence_from(const motion::Frames& clip, double yaw, const Vec3& shift, bool box) {
   const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Vec3::UnitY()).toRotationMatrix();
@@ -45,7 +37,7 @@ Sequence sequence_from(const motion::Frames& clip, double yaw, const Vec3& shift
 
 TEST(FeatureEncoder, FeaturesRecoverTheStoredCanonicalJoints) {
   NEED_DATA();
-  Sequence s = sequence_from(hml_clip(), 0.8, Vec3(3, 0.2, -5), false);
+  Sequence s = sequence_from(test::humanml3d_clip(), 0.8, Vec3(3, 0.2, -5), false);
   const Sequence world = s;
   FeatureEncoder().encode(s);
   ASSERT_TRUE(s.canonical);
@@ -72,7 +64,7 @@ TEST(FeatureEncoder, FeaturesRecoverTheStoredCanonicalJoints) {
 
 TEST(FeatureEncoder, ConditionsFollowTheLayout) {
   NEED_DATA();
-  Sequence s = sequence_from(hml_clip(), -0.3, Vec3(1, 0, 1), false);
+  Sequence s = sequence_from(test::humanml3d_clip(), -0.3, Vec3(1, 0, 1), false);
   FeatureEncoder().encode(s);
   ASSERT_EQ(s.conditions.size(), 201u);
   for (int j = 0; j < 22; ++j)
@@ -86,7 +78,7 @@ TEST(FeatureEncoder, ConditionsFollowTheLayout) {
 
 TEST(FeatureEncoder, InvariantToWhereAndWhichWayTheRecordingWas) {
   NEED_DATA();
-  Sequence a = sequence_from(hml_clip(), 0.0, Vec3::Zero(), true), b = sequence_from(hml_clip(), 2.5, Vec3(-7, 1.5, 4), true);
+  Sequence a = sequence_from(test::humanml3d_clip(), 0.0, Vec3::Zero(), true), b = sequence_from(test::humanml3d_clip(), 2.5, Vec3(-7, 1.5, 4), true);
   FeatureEncoder enc;
   enc.encode(a);
   enc.encode(b);
@@ -126,7 +118,7 @@ TEST(FeatureEncoder, WriterStoresFeaturesConditionsAndStats) {
   info.dataset = "d";
   info.recording = "r";
   w.process(test::env(info), null);
-  Sequence s = sequence_from(hml_clip(), 0.5, Vec3(2, 0, 3), true);
+  Sequence s = sequence_from(test::humanml3d_clip(), 0.5, Vec3(2, 0, 3), true);
   FeatureEncoder().encode(s);
   w.process(test::env(s), null);
   w.finish(null);

@@ -30,14 +30,6 @@ BodyPose rest_pose() {
   return p;
 }
 
-Frames from_npy(const NpyArray& a) {
-  Frames f(a.shape[0]);
-  for (std::size_t t = 0; t < f.size(); ++t)
-    for (int j = 0; j < kJoints; ++j)
-      f[t][j] = Vec3(a.data[(t * kJoints + j) * 3], a.data[(t * kJoints + j) * 3 + 1], a.data[(t * kJoints + j) * 3 + 2]);
-  return f;
-}
-
 Features features_from_npy(const NpyArray& a) {
   Features f(static_cast<Eigen::Index>(a.shape[0]), kFeatureDim);
   for (std::size_t r = 0; r < a.shape[0]; ++r)
@@ -148,17 +140,16 @@ TEST(Motion, QuaternionConventions) {
 TEST(Motion, GReproducesHumanMl3dJoints) {
   NEED_DATA();
   const auto vecs = read_npy(test::data_dir() + "/humanml3d/new_joint_vecs/012314.npy");
-  const auto joints = read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy");
   ASSERT_EQ(vecs.shape, (std::vector<std::size_t>{170, 263}));
   const Frames g = features_to_joints(features_from_npy(vecs));
-  const Frames ref = from_npy(joints);
+  const Frames ref = test::humanml3d_clip();
   EXPECT_LE(max_joint_error(g, ref, 170), 1e-5);
 }
 
 TEST(Motion, InverseReproducesHumanMl3dFeatures) {
   NEED_DATA();
   const auto vecs = read_npy(test::data_dir() + "/humanml3d/new_joint_vecs/012314.npy");
-  const Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
+  const Frames joints = test::humanml3d_clip();
   const Features ref = features_from_npy(vecs);
   const Features f = joints_to_features(joints);  // 170 frames → 169 rows
   ASSERT_EQ(f.rows(), 169);
@@ -188,7 +179,7 @@ TEST(Motion, InverseReproducesHumanMl3dFeatures) {
 // Rotating the input about the vertical and translating it changes nothing (canonicalisation).
 TEST(Motion, FeaturesAreInvariantToYawAndTranslation) {
   NEED_DATA();
-  const Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
+  const Frames joints = test::humanml3d_clip();
   const Features a = joints_to_features(joints);
   const Eigen::Matrix3d rot = Eigen::AngleAxisd(1.234, Vec3::UnitY()).toRotationMatrix();
   Frames moved = joints;
@@ -268,7 +259,7 @@ TEST(Motion, RoundTripThroughAFullTurn) {
 
 TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
   NEED_DATA();
-  Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
+  Frames joints = test::humanml3d_clip();
   const Eigen::Matrix3d rot = Eigen::AngleAxisd(-2.0, Vec3::UnitY()).toRotationMatrix();
   for (auto& f : joints)
     for (auto& j : f) j = rot * j + Vec3(1, 0.3, 2);
@@ -290,7 +281,7 @@ TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
 
 TEST(Motion, RetargetingUsesTheTargetBoneLengths) {
   NEED_DATA();
-  const Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
+  const Frames joints = test::humanml3d_clip();
   const Frames r = retarget_to_target_skeleton(joints);
   for (int j = 1; j < kJoints; ++j)
     EXPECT_NEAR((r[17][j] - r[17][kParents[j]]).norm(), kTargetOffsets[j].norm(), 1e-9) << kJointNames[j];
@@ -309,7 +300,7 @@ TEST(Motion, RetargetingUsesTheTargetBoneLengths) {
 
 TEST(Motion, FacingFlagChangesOnlyTheRotationFeatures) {
   NEED_DATA();
-  const Frames joints = from_npy(read_npy(test::data_dir() + "/humanml3d/new_joints/012314.npy"));
+  const Frames joints = test::humanml3d_clip();
   FeatureOptions fixed;
   fixed.fix_facing_bug = true;
   const Features a = joints_to_features(joints), b = joints_to_features(joints, fixed);

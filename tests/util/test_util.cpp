@@ -6,6 +6,7 @@
 #include <sstream>
 #include <unistd.h>
 
+#include "nodes/io/npy.hpp"
 #include "nodes/readers/stream_merger.hpp"
 
 namespace pr::test {
@@ -37,6 +38,20 @@ std::vector<Envelope> run_nodes(const std::vector<Envelope>& in, std::vector<std
   p.finish();
   return p.output();
 }
+
+std::vector<BodyPose> load_joints(const std::string& path) {
+  const NpyArray a = read_npy(path);
+  if (a.shape.size() != 3 || a.shape[1] != 22 || a.shape[2] != 3) throw DataError(path, "expected (T, 22, 3)");
+  std::vector<BodyPose> f(a.shape[0]);
+  for (std::size_t t = 0; t < f.size(); ++t)
+    for (int j = 0; j < 22; ++j) {
+      const double* p = &a.data[(t * 22 + j) * 3];
+      f[t][j] = Vec3(p[0], p[1], p[2]);
+    }
+  return f;
+}
+
+std::vector<BodyPose> humanml3d_clip() { return load_joints(data_dir() + "/humanml3d/new_joints/012314.npy"); }
 
 void write_text(const std::string& path, const std::string& text) {
   std::filesystem::create_directories(std::filesystem::path(path).parent_path());

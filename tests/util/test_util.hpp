@@ -62,6 +62,11 @@ std::string data_error(F&& f) {
 
 inline bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
+/// A (T,22,3) joints .npy as frames (throws DataError if the shape is wrong).
+std::vector<BodyPose> load_joints(const std::string& path);
+/// HumanML3D's bundled clip new_joints/012314.npy (170 frames) from the data path.
+std::vector<BodyPose> humanml3d_clip();
+
 void write_text(const std::string& path, const std::string& text);
 std::string read_text(const std::string& path);
 
