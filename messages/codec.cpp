@@ -162,7 +162,7 @@ struct PayloadWriter {
     joints.reserve(s.joints.size() * kBodyJoints * 3);
     for (const auto& f : s.joints) for (const auto& j : f) put_vec3(joints, j);
     // The feature encoder's fields are written only when present: older encodings stay as they were.
-    pk.pack_map(s.canonical ? 16 : 12);
+    pk.pack_map((s.canonical ? 16 : 12) + (s.gaze.empty() ? 0 : 1));
     key(pk, "id"); pk.pack(s.id);
     key(pk, "dataset"); pk.pack(s.dataset);
     key(pk, "recording"); pk.pack(s.recording);
@@ -183,6 +183,7 @@ struct PayloadWriter {
       put_column(pk, "features", s.features);
       put_column(pk, "conditions", s.conditions);
     }
+    if (!s.gaze.empty()) put_column(pk, "gaze", s.gaze);
   }
   void operator()(const EndOfStream& e) {
     pk.pack_map(3);
@@ -545,6 +546,7 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
         s.features = m.column<double>("features", nf);
         s.conditions = m.column<double>("conditions", 201);
       }
+      if (m.find("gaze")) s.gaze = m.column<double>("gaze", static_cast<std::size_t>(std::max(0, s.n_frames)) * 3);
       return s;
     }
     case MsgType::kEndOfStream: {

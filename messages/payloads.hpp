@@ -150,6 +150,9 @@ struct Sequence {
   std::array<double, 7> canonical_transform{};  // floor, ox, oz, q0 (w, x, y, z)
   std::vector<double> features;                 // n_frames × 263 (de-normalised)
   std::vector<double> conditions;               // 201: x¹ (66), x¹ − x⁰ (66), x^N (66), o (3)
+  /// Unit gaze direction at each of the n_frames frames (NaN where no gaze sample is near), in the
+  /// same frame as the joints (the released P&R gazes/*.npy: directions from the head joint).
+  std::vector<double> gaze;  // n_frames × 3, empty when the recording has no gaze
   bool operator==(const Sequence&) const = default;
 };
 

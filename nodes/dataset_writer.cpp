@@ -110,6 +110,7 @@ void DatasetWriter::ensure_staging() {
   fs::create_directories(fs::path(staging_) / "context");
   fs::create_directories(fs::path(staging_) / "features");
   fs::create_directories(fs::path(staging_) / "conditions");
+  fs::create_directories(fs::path(staging_) / "gaze");
   spill_ = open_or_throw((fs::path(staging_) / ".index-entries.jsonl").string(), "w+b");
   discarded_csv_ = open_or_throw((fs::path(staging_) / "discarded.csv").string(), "wb");
   put(discarded_csv_, "dataset,recording,key,action,t_event_s,stage,reason\n", staging_);
@@ -131,6 +132,10 @@ void DatasetWriter::write_sequence(const Sequence& s) {
     std::vector<BodyPose> ctx = {s.joints.front(), s.joints.back()};
     auto c = frames_f32(ctx, 0, 2);
     write_npy_f32((fs::path(staging_) / "context" / (s.id + ".npy")).string(), {2, kBodyJoints, 3}, c.data());
+    if (s.gaze.size() == n * 3) {
+      std::vector<float> g(s.gaze.begin(), s.gaze.end());
+      write_npy_f32((fs::path(staging_) / "gaze" / (s.id + ".npy")).string(), {n, 3}, g.data());
+    }
   }
   if (s.canonical && !s.features.empty()) {
     const std::size_t n = s.features.size() / motion::kFeatureDim;
@@ -172,6 +177,7 @@ void DatasetWriter::write_sequence(const Sequence& s) {
   if (s.n_frames > 0) {
     j["joints"] = "joints/" + s.id + ".npy";
     j["context"] = "context/" + s.id + ".npy";
+    if (s.gaze.size() == static_cast<std::size_t>(s.n_frames) * 3) j["gaze"] = "gaze/" + s.id + ".npy";
     j["duration_s"] = st.duration_s;
     j["body_movement_m"] = st.body_movement_m;
     j["hand_movement_m"] = st.hand_movement_m;

@@ -9,6 +9,8 @@
 //   features/<id>.npy  (N,263) float32 HumanML3D features, conditions/<id>.npy (201,) float32
 //                      [x¹, x¹ − x⁰, x^N, o] — when a feature_encoder ran (joints and target are
 //                      then in each sequence's canonical frame, index.json says which)
+//   gaze/<id>.npy      (N,3) float32 unit gaze direction per frame (NaN where none), same frame as
+//                      the joints — only for recordings with gaze
 //   Mean.npy, Std.npy  (263,) float32 over the train split's features (Std group-averaged)
 //   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason
 //   stats.json         the paper's Table 1 per dataset (mean ± std), also printed

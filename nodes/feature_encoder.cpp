@@ -52,6 +52,10 @@ void FeatureEncoder::encode(Sequence& s) const {
       s.conditions[132 + 3 * j + k] = xn[j][k];
     }
   for (int k = 0; k < 3; ++k) s.conditions[198 + k] = s.event.target.center[k];
+  for (std::size_t i = 0; i + 2 < s.gaze.size(); i += 3) {
+    const Vec3 d = c.direction(Vec3(s.gaze[i], s.gaze[i + 1], s.gaze[i + 2]));
+    for (int k = 0; k < 3; ++k) s.gaze[i + k] = d[k];
+  }
   s.canonical = true;
   s.canonical_transform = {c.floor, c.ox, c.oz, c.q0.w, c.q0.x, c.q0.y, c.q0.z};
 }

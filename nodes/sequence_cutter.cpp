@@ -109,6 +109,20 @@ void SequenceCutter::cut(StreamId sid, State& s, const Prime& p, bool at_end, Em
     if (!sample(s, grid_time(k), f)) return discard("body gap");
     for (auto& j : f) j = to_y_up(j, s.info.world_up);
   }
+  // The gaze direction nearest each frame s..e.
+  if (!s.gaze.empty()) {
+    q.gaze.assign(static_cast<std::size_t>(q.n_frames) * 3, std::numeric_limits<double>::quiet_NaN());
+    for (std::int64_t k = first; k <= last; ++k) {
+      const TimeNs tk = grid_time(k);
+      const std::size_t i = s.gaze.lower_bound(tk, [](const GazeRay& r, TimeNs v) { return r.t < v; });
+      const GazeRay* best = nullptr;
+      for (std::size_t c : {i, i == 0 ? i : i - 1})
+        if (c < s.gaze.size() && (!best || std::llabs(s.gaze[c].t - tk) < std::llabs(best->t - tk))) best = &s.gaze[c];
+      if (!best || std::llabs(best->t - tk) > 100'000'000) continue;
+      const Vec3 d = to_y_up(best->dir, s.info.world_up);
+      for (int c = 0; c < 3; ++c) q.gaze[static_cast<std::size_t>(k - first) * 3 + c] = d[c];
+    }
+  }
   double moved = 0;
   const BodyPose& a = q.joints[1];
   const BodyPose& b = q.joints[q.joints.size() - 2];
@@ -131,6 +145,7 @@ void SequenceCutter::cut_ready(StreamId sid, State& s, bool at_end, Emitter& out
   TimeNs keep_from = s.body.back().t - keep_;
   for (const auto& p : s.waiting) keep_from = std::min(keep_from, grid_time(grid(p.t_prime - lead_) - 2));
   while (s.body.size() > 2 && s.body[1].t <= keep_from) s.body.pop_front();
+  while (s.gaze.size() > 2 && s.gaze[1].t <= keep_from) s.gaze.pop_front();
 }
 
 void SequenceCutter::process(const Envelope& in, Emitter& out) {
@@ -152,6 +167,16 @@ void SequenceCutter::process(const Envelope& in, Emitter& out) {
         s.body.push_back(b);
       }
       cut_ready(sid, s, false, out);
+      return;
+    }
+    case MsgType::kGazeRay: {
+      State& s = streams_[sid];
+      out.emit(in);
+      for (const auto& r : in.get<GazeRayBatch>()->samples)
+        if (s.gaze.empty() || r.t > s.gaze.back().t) s.gaze.push_back(r);
+      // Keep the gaze bounded when no body arrives (pruned with the body otherwise).
+      if (s.body.empty())
+        while (s.gaze.size() > 2 && s.gaze.back().t - s.gaze[1].t > keep_) s.gaze.pop_front();
       return;
     }
     case MsgType::kPrime: {

@@ -1,7 +1,8 @@
 #pragma once
 // sequence_cutter — cuts the body motion of each primed event, [t_p − 2 s, t_e] (curation.md §5-6).
 //
-// Input:  StreamInfo, BodyBatch (22 joints, native world), Prime; everything else is forwarded.
+// Input:  StreamInfo, BodyBatch (22 joints, native world), GazeRayBatch, Prime; everything else is
+//         forwarded.
 // Output: Sequence per prime (20-fps frames s−1 .. e+1 in the Y-up world frame, with the target
 //         converted the same way), or Discard (stage "sequence_cutter"): "minimal movement",
 //         "no body at event", "body starts after the prime", "too short", "body gap".
@@ -10,6 +11,7 @@
 // and e+1 exist. The movement filter drops sequences whose joints all move < min_movement_m
 // between the first and the last frame. A recording without a body yields sequences with
 // n_frames = 0 and no joints (they still carry the prime).
+// Each sequence also carries the gaze direction nearest each of its frames (within 0.1 s, else NaN).
 // Streaming: body samples are kept only as long as a waiting prime or the window may need them;
 // a prime is cut as soon as body samples past frame e+1 have arrived.
 //
@@ -43,6 +45,7 @@ class SequenceCutter : public Node {
   struct State {
     StreamInfo info;
     RingBuffer<BodySample> body;
+    RingBuffer<GazeRay> gaze;
     TimeNs first_body = kNoTime;
     std::vector<Prime> waiting;
     std::int64_t sequences = 0, no_motion = 0;

@@ -386,6 +386,19 @@ TEST(CodecRoundTrip, EmptyBatchesAndSequenceWithoutJoints) {
   }
 }
 
+// The per-frame gaze column is optional: present, it round trips (NaN marks frames without gaze).
+TEST(CodecRoundTrip, SequenceWithGaze) {
+  Sequence s = sequence();
+  s.gaze.assign(static_cast<std::size_t>(s.n_frames) * 3, 0.25);
+  s.gaze[1] = std::numeric_limits<double>::quiet_NaN();
+  Envelope out = decode(encode_header(canonical_header(Payload{s})), encode_payload(Payload{s}));
+  const auto& g = out.get<Sequence>()->gaze;
+  ASSERT_EQ(g.size(), s.gaze.size());
+  EXPECT_TRUE(std::isnan(g[1]));
+  EXPECT_EQ(g[0], 0.25);
+  EXPECT_EQ(g.back(), 0.25);
+}
+
 // Special doubles travel bit-exactly in columns and in arrays: -0.0, infinities, denormals.
 TEST(CodecRoundTrip, SpecialDoubles) {
   const double inf = std::numeric_limits<double>::infinity();

@@ -101,6 +101,32 @@ TEST(SequenceCutter, WithoutABodyEmitsANoMotionSequence) {
   EXPECT_EQ(seqs[0]->prime_frame, 40);
 }
 
+TEST(SequenceCutter, CarriesTheNearestGazePerFrameInTheYUpFrame) {
+  // Gaze at 30 Hz from 0 to 12 s, direction +x before 7 s and world +y (Z-up: +z) after; none
+  // within 0.1 s of frames after 12.2 s.
+  GazeRayBatch g;
+  for (int i = 0; i <= 12 * 30; ++i) {
+    GazeRay r;
+    r.t = static_cast<TimeNs>(i * 1e9 / 30);
+    r.dir = r.t < 7 * kS ? Vec3(1, 0, 0) : Vec3(0, 0, 1);
+    g.samples.push_back(r);
+  }
+  auto out = run({test::env(info(true, 'z')), test::env(g), test::env(body(20)), test::env(prime(6, 14)),
+                  test::env(EndOfStream{})});
+  auto seqs = test::payloads<Sequence>(out);
+  ASSERT_EQ(seqs.size(), 1u);
+  const Sequence& s = *seqs[0];
+  ASSERT_EQ(s.gaze.size(), static_cast<std::size_t>(s.n_frames) * 3);
+  auto dir = [&](std::int64_t frame) {  // absolute 20-fps frame → direction
+    const std::size_t i = static_cast<std::size_t>(frame - s.first_frame) * 3;
+    return Vec3(s.gaze[i], s.gaze[i + 1], s.gaze[i + 2]);
+  };
+  EXPECT_TRUE((dir(100) - Vec3(1, 0, 0)).norm() < 1e-12);   // 5 s
+  EXPECT_TRUE((dir(160) - Vec3(0, 1, 0)).norm() < 1e-12);   // 8 s, Z-up +z → Y-up +y
+  EXPECT_TRUE(std::isnan(dir(250).x()));                    // 12.5 s: no gaze near
+  EXPECT_EQ(test::payloads<GazeRayBatch>(out).size(), 1u);  // forwarded
+}
+
 TEST(SequenceCutter, WaitsForBodyFramesPastTheEvent) {
   std::vector<std::unique_ptr<Node>> nodes;
   nodes.push_back(std::make_unique<SequenceCutter>());
