@@ -41,7 +41,7 @@ if(PR_MODEL_SRC)
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
-file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp)
+file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp)
 add_library(pr_nodes STATIC ${PR_NODES_SRC})
 target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads)
 
