@@ -23,6 +23,7 @@ find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Torch REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 of datasets in evaluation results
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-restrict)
 
@@ -43,7 +44,7 @@ endif()
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
 file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp)
 add_library(pr_nodes STATIC ${PR_NODES_SRC})
-target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads OpenSSL::Crypto)
 
 # graphs/: TBB flow-graph builder, runner, registry, presets.
 file(GLOB PR_GRAPHS_SRC CONFIGURE_DEPENDS graphs/*.cpp)

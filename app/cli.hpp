@@ -19,5 +19,6 @@ void add_demo(CLI::App& app, int& rc);
 void add_bench(CLI::App& app, int& rc);
 void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
+void add_evaluate(CLI::App& app, int& rc);
 
 }  // namespace pr::cli

@@ -54,6 +54,7 @@ int main(int argc, char** argv) {
   pr::cli::add_bench(app, rc);
   pr::cli::add_doctor(app, rc);
   pr::cli::add_motion_commands(app, rc);
+  pr::cli::add_evaluate(app, rc);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

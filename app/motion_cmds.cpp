@@ -7,6 +7,7 @@
 
 #include "app/cli.hpp"
 #include "nodes/bvh_reader.hpp"
+#include "nodes/eval/dataset_io.hpp"
 #include "nodes/io/csv.hpp"
 #include "nodes/io/npy.hpp"
 #include "nodes/motion/bvh_export.hpp"
@@ -17,23 +18,6 @@ namespace fs = std::filesystem;
 
 namespace pr::cli {
 namespace {
-
-motion::Frames frames_from(const NpyArray& a, const std::string& path) {
-  if (a.shape.size() != 3 || a.shape[1] != 22 || a.shape[2] != 3)
-    throw DataError(path, fmt::format("expected joints of shape (T, 22, 3), got ({})", [&] {
-                      std::string s;
-                      for (auto d : a.shape) s += (s.empty() ? "" : ", ") + std::to_string(d);
-                      return s;
-                    }()));
-  motion::Frames f(a.shape[0]);
-  for (std::size_t t = 0; t < f.size(); ++t)
-    for (int j = 0; j < 22; ++j) {
-      const double* p = &a.data[(t * 22 + j) * 3];
-      f[t][j] = Vec3(p[0], p[1], p[2]);
-      if (!f[t][j].allFinite()) throw DataError(path, fmt::format("frame {} joint {} is not finite", t, j));
-    }
-  return f;
-}
 
 void write_frames(const std::string& path, const motion::Frames& f) {
   std::vector<float> v;
@@ -124,7 +108,7 @@ void add_motion_commands(CLI::App& app, int& rc) {
     cmd->add_flag("--fix-facing-bug", opt->fix_facing_bug, "the corrected IK facing (not HumanML3D's legacy one)");
     cmd->callback([in, out, opt, &rc] {
       try {
-        const auto f = motion::joints_to_features(frames_from(read_npy(*in), *in), *opt);
+        const auto f = motion::joints_to_features(eval::read_motion(*in), *opt);
         std::vector<float> v(f.data(), f.data() + f.size());
         write_npy_f32(*out, {static_cast<std::size_t>(f.rows()), 263}, v.data());
         spdlog::info("features: {} rows written to {}", f.rows(), *out);
@@ -238,7 +222,7 @@ void add_motion_commands(CLI::App& app, int& rc) {
     cmd->add_option("--fps", *fps, "frame rate of the joints")->capture_default_str();
     cmd->callback([in, out, fps, &rc] {
       try {
-        const auto f = frames_from(read_npy(*in), *in);
+        const auto f = eval::read_motion(*in);
         motion::write_bvh(*out, f, *fps);
         spdlog::info("joints2bvh: {} frames written to {}", f.size(), *out);
         rc = kOk;

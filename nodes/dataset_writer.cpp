@@ -88,7 +88,7 @@ DatasetWriter::DatasetWriter(const Params& p)
       print_(p.flag("print", true)) {
   if (train_fraction_ < 0 || train_fraction_ > 1) throw ConfigError("dataset_writer: train_fraction must be in [0, 1]");
   while (out_.size() > 1 && out_.back() == '/') out_.pop_back();
-  staging_ = fmt::format("{}.partial-{}", out_, ::getpid());
+  staging_ = staging_folder_for(out_);
   p.check_all_used(type());
 }
 
@@ -364,16 +364,7 @@ void DatasetWriter::finish(Emitter&) {
                               .dump(1) + "\n");
   }
 
-  // Swap the finished folder into place.
-  std::error_code ec;
-  std::string old;
-  if (fs::exists(out_)) {
-    old = fmt::format("{}.old-{}", out_, ::getpid());
-    fs::remove_all(old, ec);
-    fs::rename(out_, old);
-  }
-  fs::rename(staging_, out_);
-  if (!old.empty()) fs::remove_all(old, ec);
+  replace_folder(staging_, out_);
   finished_ = true;
   if (print_) std::cout << table_ << std::flush;
   spdlog::info("dataset_writer: {} sequences written to {}", metas_.size(), out_);

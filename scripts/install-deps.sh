@@ -14,6 +14,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libpng-dev zlib1g-dev
+  libssl-dev                       # SHA-256 (dataset checksums in evaluation results)
 )
 
 missing=()

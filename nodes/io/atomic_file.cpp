@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
+#include <filesystem>
 #include <fmt/format.h>
 #include <stdexcept>
 #include <unistd.h>
@@ -42,6 +43,26 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
     ::unlink(tmp.c_str());
     throw std::runtime_error(fmt::format("{}: rename to {} failed ({})", tmp, path, std::strerror(err)));
   }
+}
+
+std::string staging_folder_for(std::string out) {
+  while (out.size() > 1 && out.back() == '/') out.pop_back();
+  return out + ".partial-" + std::to_string(::getpid());
+}
+
+void replace_folder(const std::string& staging, const std::string& out_dir) {
+  namespace fs = std::filesystem;
+  std::string out = out_dir;
+  while (out.size() > 1 && out.back() == '/') out.pop_back();
+  std::error_code ec;
+  std::string old;
+  if (fs::exists(out)) {
+    old = out + ".old-" + std::to_string(::getpid());
+    fs::remove_all(old, ec);
+    fs::rename(out, old);
+  }
+  fs::rename(staging, out);
+  if (!old.empty()) fs::remove_all(old, ec);
 }
 
 }  // namespace pr

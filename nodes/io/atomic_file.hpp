@@ -12,4 +12,11 @@ void write_file_atomic(const std::string& path, std::string_view bytes);
 /// A temp name next to `path`, unique within this process.
 std::string temp_name_for(const std::string& path);
 
+/// A staging folder name for building `out` (`out`.partial-<pid>), without a trailing slash.
+std::string staging_folder_for(std::string out);
+
+/// Moves a finished staging folder to `out`; an earlier `out` is replaced only now that the new
+/// one is complete (renamed aside, then removed).
+void replace_folder(const std::string& staging, const std::string& out);
+
 }  // namespace pr
