@@ -58,6 +58,7 @@ void add_curate(CLI::App& app, int& rc) {
   cmd->add_option("paths", o->paths, "recording folders / files");
   cmd->add_option("--out", o->out, "dataset folder to write");
   cmd->add_option("--gaze-out", o->gaze_out, "write every world gaze ray as CSV ({recording} is replaced)");
+  cmd->add_option("--eval", o->eval_out, "also evaluate the curated sequences (ground-truth row) into this folder");
   cmd->add_option("--gaze", o->gaze, "gaze file inside an MPS/ADT folder (default: the one under eye_gaze/)");
   cmd->add_option("--window", o->window_s, "prime window w in seconds")->capture_default_str();
   cmd->add_option("--near-miss", o->near_miss_m, "near-miss threshold in metres")->capture_default_str();

@@ -67,6 +67,12 @@ GraphSpec curation_graph(const CurateOptions& o) {
     full.nodes.push_back({"sequence_cutter", p});
   }
   full.nodes.push_back({"feature_encoder", {}});
+  if (!o.eval_out.empty()) {
+    Params p;
+    p.set("out", o.eval_out);
+    p.set("split_seed", fmt::format("{}", o.split_seed));
+    full.nodes.push_back({"metrics", p});
+  }
   {
     Params p;
     p.set("out", o.out.empty() ? std::string("unused") : o.out);

@@ -13,6 +13,7 @@ struct CurateOptions {
   std::string out;
   std::string gaze_out;
   std::string gaze;
+  std::string eval_out;  // non-empty: a metrics node writes the evaluation (ground truth) here
   double window_s = 10;
   double near_miss_m = 0.05;
   double min_movement_m = 0.20;
@@ -23,7 +24,7 @@ struct CurateOptions {
 };
 
 /// reader ! gaze_projector [! gaze_csv_writer] ! event source ! prime_detector ! sequence_cutter
-/// ! dataset_writer — or the half before/after `split_after` with a zmq edge.
+/// [! metrics] ! dataset_writer — or the half before/after `split_after` with a zmq edge.
 GraphSpec curation_graph(const CurateOptions& o);
 
 }  // namespace pr

@@ -12,6 +12,7 @@
 #include "nodes/hdepic_reader.hpp"
 #include "nodes/hot3d_reader.hpp"
 #include "nodes/in_hand_detector.hpp"
+#include "nodes/metrics.hpp"
 #include "nodes/mps_reader.hpp"
 #include "nodes/prime_detector.hpp"
 #include "nodes/reach_detector.hpp"
@@ -139,6 +140,14 @@ Registry::Registry() {
             "Sequence, Discard, ErrorReport, EndOfStream", "nothing",
             {{"out", "required — dataset folder"}, {"split_seed", "0"}, {"train_fraction", "0.7"}, {"print", "true"}}},
            factory<DatasetWriter>());
+  add_node({"metrics", "", "the paper's six metrics per sequence and dataset, tables (shared by all streams)",
+            "StreamInfo, Sequence (canonical)", "everything (pass-through); on finish the results folder",
+            {{"out", "required — results folder"}, {"pred", "predictions folder: <id>.npy (N,22,3)"},
+             {"method", "pred's folder name"}, {"condition", "unspecified — table block"},
+             {"split", "test — test | all"}, {"theta0", "auto — degrees, or fitted on the training gaze"},
+             {"split_seed", "0"}, {"train_fraction", "0.7"}, {"delta", "0.25"}, {"sigma", "1.0"}, {"tau", "0.1"},
+             {"reach", "0.10"}, {"loc_err", "0.5"}, {"print", "true"}}},
+           factory<MetricsNode>());
   add_node({"event_log", "", "events, primes, discards, sequences, errors as JSON lines (stdout or file)",
             "EventBatch, Prime, Discard, Sequence, ErrorReport", "everything (pass-through)",
             {{"file", "- (stdout)"}, {"kinds", "event,prime,discard,sequence,error"}}},

@@ -108,6 +108,7 @@ void Evaluation::add(const std::string& method, const std::string& condition, co
   r.key = {method, condition};
   r.id = gt.id;
   r.dataset = gt.dataset;
+  r.recording = gt.recording;
   r.action = gt.action;
   r.prime_frame = gt.prime_frame;
   r.n_frames = static_cast<int>(pred.size());
@@ -130,7 +131,13 @@ void Evaluation::skip(const std::string& method, const std::string& condition, c
                       const std::string& reason) {
   const MethodKey key{method, condition};
   if (std::find(order_.begin(), order_.end(), key) == order_.end()) order_.push_back(key);
-  skips_.push_back({key, gt.id, gt.dataset, reason});
+  skips_.push_back({key, gt.id, gt.dataset, gt.recording, reason});
+}
+
+void Evaluation::keep_only(const std::function<bool(const std::string&, const std::string&)>& keep) {
+  if (finalized_) throw std::logic_error("Evaluation::keep_only after finalize");
+  std::erase_if(rows_, [&](const Row& r) { return !keep(r.dataset, r.recording); });
+  std::erase_if(skips_, [&](const Skip& s) { return !keep(s.dataset, s.recording); });
 }
 
 void Evaluation::set_theta0(std::map<std::string, Theta0> per_dataset, Theta0 fallback) {
@@ -147,6 +154,15 @@ void Evaluation::finalize() {
   if (finalized_) return;
   finalized_ = true;
   const bool pooled = datasets().size() > 1;
+  // Rows in table order, then by dataset and id: the same files whatever order sequences came in.
+  const std::vector<MethodKey> order = methods();
+  auto rank = [&](const MethodKey& k) { return std::find(order.begin(), order.end(), k) - order.begin(); };
+  std::sort(rows_.begin(), rows_.end(), [&](const Row& a, const Row& b) {
+    return std::make_tuple(rank(a.key), a.dataset, a.id) < std::make_tuple(rank(b.key), b.dataset, b.id);
+  });
+  std::sort(skips_.begin(), skips_.end(), [&](const Skip& a, const Skip& b) {
+    return std::make_tuple(rank(a.key), a.dataset, a.id) < std::make_tuple(rank(b.key), b.dataset, b.id);
+  });
   for (Row& r : rows_) {
     const double theta = theta0(r.dataset).rad;
     HeadRays rays;

@@ -7,6 +7,7 @@
 // (3 vectors per frame) and Prime Success is computed in finalize(). Everything else is computed
 // as the row is added. Used by `primereach evaluate` and by the metrics node.
 #include <cstdint>
+#include <functional>
 #include <tuple>
 #include <map>
 #include <optional>
@@ -55,6 +56,9 @@ class Evaluation {
   void add(const std::string& method, const std::string& condition, const GroundTruth& gt, const Motion& pred);
   /// A sequence a method could not be evaluated on (bad or missing prediction): counted, listed.
   void skip(const std::string& method, const std::string& condition, const GroundTruth& gt, const std::string& reason);
+  /// Drops the rows (and skips) whose (dataset, recording) `keep` rejects — the metrics node
+  /// learns the train/test split only at the end of the stream. Before finalize().
+  void keep_only(const std::function<bool(const std::string& dataset, const std::string& recording)>& keep);
   /// Per-dataset θ₀ (a dataset not listed uses `fallback`). Must precede finalize().
   void set_theta0(std::map<std::string, Theta0> per_dataset, Theta0 fallback);
   /// Prime Success and the sweep for every row. Called once, before any of the accessors below.
@@ -99,7 +103,7 @@ class Evaluation {
  private:
   struct Row {
     MethodKey key;
-    std::string id, dataset, action;
+    std::string id, dataset, recording, action;
     int prime_frame = 0, n_frames = 0;
     Vec3 target = Vec3::Zero();
     SequenceMetrics m;
@@ -109,7 +113,7 @@ class Evaluation {
   };
   struct Skip {
     MethodKey key;
-    std::string id, dataset, reason;
+    std::string id, dataset, recording, reason;
   };
   std::vector<std::string> aggregate_datasets() const;  // datasets(), plus "all" when several
 

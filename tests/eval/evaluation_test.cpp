@@ -73,8 +73,10 @@ TEST(Evaluation, AggregatesPerDatasetAndPooled) {
   // The per-sequence rows carry 0/1 flags and metres; the skipped one is listed, not averaged.
   const json rows = ev.per_sequence_json();
   ASSERT_EQ(rows.size(), 3u);
-  EXPECT_EQ(rows[0]["loc_err"], 1);
-  EXPECT_EQ(rows[0]["foot_skating"], nullptr);
+  EXPECT_EQ(rows[0]["method"], kGroundTruth);  // table order, then dataset and id
+  EXPECT_EQ(rows[1]["id"], "a");
+  EXPECT_EQ(rows[1]["loc_err"], 1);
+  EXPECT_EQ(rows[1]["foot_skating"], nullptr);
   EXPECT_EQ(ev.skipped_json().size(), 1u);
   // The Markdown table shows "--" for undefined foot skating and the skipped count.
   const std::string md = ev.table_markdown();
