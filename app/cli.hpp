@@ -21,4 +21,7 @@ void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);
 
+/// `primereach evaluate --dataset D --out OUT --split S` (ground truth and Static); prints the table.
+int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split);
+
 }  // namespace pr::cli

@@ -80,6 +80,11 @@ void add_demo(CLI::App& app, int& rc) {
         "| Dataset | #P&R seq. | train/test | Sequence duration (s) | Prime gap (s) | Body movement (m) | Hand movement (m) | "
         "no motion | discarded | errors |\n|---|---|---|---|---|---|---|---|---|---|\n";
     int failures = 0;
+    struct Curated {
+      std::string name, dir;
+      nlohmann::json stats;
+    };
+    std::vector<Curated> evaluations;
     for (const auto& j : jobs) {
       CurateOptions c;
       c.format = j.format;
@@ -105,6 +110,7 @@ void add_demo(CLI::App& app, int& rc) {
         }
         if (stats["datasets"].size() <= 1)  // nothing curated: still show the row
           table += fmt::format("| {} | 0 | 0/0 | -- | -- | -- | -- | 0 | {} | {} |\n", j.name, s.discarded, s.errors);
+        evaluations.push_back({j.name, c.out, stats});
       } catch (const std::exception& e) {
         spdlog::error("demo: {}: {}", j.name, e.what());
         ++failures;
@@ -112,7 +118,17 @@ void add_demo(CLI::App& app, int& rc) {
     }
     std::cout << "\nPrime & Reach sequences curated (mean ± std; paper Table 1 columns)\n\n" << table;
     std::ofstream(o->out + "/table1.md") << table;
-    std::cout << fmt::format("\ndatasets under {}/datasets, the table in {}/table1.md ({:.1f} s)\n", o->out, o->out,
+    // Evaluation of what was curated: the ground truth (the ceiling of each metric) and the Static
+    // baseline, on the test split — or on every sequence where one recording made it all train.
+    std::cout << "\nEvaluation (metrics.md): ground truth and the Static baseline\n\n" << std::flush;
+    for (const Curated& c : evaluations) {
+      const auto& all = c.stats["datasets"]["all"];
+      if (!all.is_object() || all["sequences"].get<int>() == all["no_motion"].get<int>()) continue;  // no motion
+      const std::string split = all["test"].get<int>() > 0 ? "test" : "all";
+      if (split == "all") std::cout << fmt::format("({}: one recording, no test split: every sequence)\n", c.name);
+      if (evaluate_dataset(c.dir, o->out + "/evaluation/" + c.name, split) != kOk) ++failures;
+    }
+    std::cout << fmt::format("\ndatasets under {0}/datasets, Table 1 in {0}/table1.md, evaluations under {0}/evaluation ({1:.1f} s)\n", o->out,
                              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     rc = failures ? kSoftware : kOk;
   });

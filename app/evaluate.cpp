@@ -205,6 +205,19 @@ int evaluate(const EvaluateOptions& o) {
 
 }  // namespace
 
+int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split) {
+  EvaluateOptions o;
+  o.dataset = dataset;
+  o.out = out;
+  o.split = split;
+  try {
+    return evaluate(o);
+  } catch (const std::exception& e) {
+    spdlog::error("evaluate {}: {}", dataset, e.what());
+    return dynamic_cast<const DataError*>(&e) ? kDataErr : kSoftware;
+  }
+}
+
 void add_evaluate(CLI::App& app, int& rc) {
   auto o = std::make_shared<EvaluateOptions>();
   auto* c = app.add_subcommand("evaluate", "Prime Success, Reach Success, Loc Err, Goal MPJPE, MPJPE, Foot Skating → tables");

@@ -375,7 +375,7 @@ std::string Evaluation::table_markdown() const {
     s += "\n";
   }
   s += "Prime Success, Reach Success and Loc Err in %; Goal MPJPE and MPJPE in m; Foot Skating as a ratio "
-       "(-- where the feet never move).\n";
+       "(-- where the feet never move).\n\n";
   return s;
 }
 
