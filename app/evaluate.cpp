@@ -115,13 +115,13 @@ int evaluate(const EvaluateOptions& o) {
     eval::GroundTruth gt;
     try {
       gt = eval::read_ground_truth(index, *e);
+      ev.add(eval::kGroundTruth, "ground-truth", gt, gt.joints);
     } catch (const std::exception& ex) {
       spdlog::error("evaluate: ground truth {}: {} (sequence left out)", e->id, ex.what());
       ++gt_errors;
       continue;
     }
     ids.insert(e->id);
-    ev.add(eval::kGroundTruth, "ground-truth", gt, gt.joints);
     if (static_pose) ev.add(eval::kStatic, "none", gt, eval::Motion(gt.joints.size(), static_pose->first));
     for (PredMethod& m : preds) {
       const fs::path file = fs::path(m.dir) / (e->id + ".npy");
@@ -203,6 +203,22 @@ int evaluate(const EvaluateOptions& o) {
   return o.strict && skipped ? kDataErr : kOk;
 }
 
+/// evaluate(), its errors logged and mapped to exit codes.
+int evaluate_logged(const EvaluateOptions& o) {
+  try {
+    return evaluate(o);
+  } catch (const CLI::ValidationError& e) {
+    spdlog::error("evaluate: {}", e.what());
+    return kUsage;
+  } catch (const DataError& e) {
+    spdlog::error("evaluate {}: {}", o.dataset, e.what());
+    return kDataErr;
+  } catch (const std::exception& e) {
+    spdlog::error("evaluate {}: {}", o.dataset, e.what());
+    return kSoftware;
+  }
+}
+
 }  // namespace
 
 int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split) {
@@ -210,12 +226,7 @@ int evaluate_dataset(const std::string& dataset, const std::string& out, const s
   o.dataset = dataset;
   o.out = out;
   o.split = split;
-  try {
-    return evaluate(o);
-  } catch (const std::exception& e) {
-    spdlog::error("evaluate {}: {}", dataset, e.what());
-    return dynamic_cast<const DataError*>(&e) ? kDataErr : kSoftware;
-  }
+  return evaluate_logged(o);
 }
 
 void add_evaluate(CLI::App& app, int& rc) {
@@ -237,20 +248,7 @@ void add_evaluate(CLI::App& app, int& rc) {
   c->add_option("--loc-err", o->params.loc_err_m, "Loc Err threshold on the final pelvis (m)")->capture_default_str();
   c->add_option("--plot", o->plot, "method drawn in sensitivity.svg (default: the last --pred, else Ground truth)");
   c->add_flag("--strict", o->strict, "exit 65 when any prediction is skipped, missing or extra");
-  c->callback([o, &rc] {
-    try {
-      rc = evaluate(*o);
-    } catch (const CLI::ValidationError& e) {
-      spdlog::error("evaluate: {}", e.what());
-      rc = kUsage;
-    } catch (const DataError& e) {
-      spdlog::error("evaluate: {}", e.what());
-      rc = kDataErr;
-    } catch (const std::exception& e) {
-      spdlog::error("evaluate: {}", e.what());
-      rc = kSoftware;
-    }
-  });
+  c->callback([o, &rc] { rc = evaluate_logged(*o); });
 }
 
 }  // namespace pr::cli
