@@ -146,7 +146,7 @@ Registry::Registry() {
              {"method", "pred's folder name"}, {"condition", "unspecified — table block"},
              {"split", "test — test | all"}, {"theta0", "auto — degrees, or fitted on the training gaze"},
              {"split_seed", "0"}, {"train_fraction", "0.7"}, {"delta", "0.25"}, {"sigma", "1.0"}, {"tau", "0.1"},
-             {"reach", "0.10"}, {"loc_err", "0.5"}, {"print", "true"}}},
+             {"require_onset", "false"}, {"reach", "0.10"}, {"loc_err", "0.5"}, {"print", "true"}}},
            factory<MetricsNode>());
   add_node({"event_log", "", "events, primes, discards, sequences, errors as JSON lines (stdout or file)",
             "EventBatch, Prime, Discard, Sequence, ErrorReport", "everything (pass-through)",

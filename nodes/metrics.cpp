@@ -23,6 +23,7 @@ eval::MetricParams metric_params(const Params& p) {
   m.prime_tau_s = p.real("tau", m.prime_tau_s);
   m.reach_m = p.real("reach", m.reach_m);
   m.loc_err_m = p.real("loc_err", m.loc_err_m);
+  m.require_onset = p.flag("require_onset", m.require_onset);
   return m;
 }
 

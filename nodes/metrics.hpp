@@ -15,7 +15,8 @@
 //
 // Parameters: out (required), pred, method (default: pred's folder name), condition = unspecified,
 //             split = test (test | all), theta0 = auto, split_seed = 0, train_fraction = 0.7,
-//             delta = 0.25, sigma = 1.0, tau = 0.1, reach = 0.10, loc_err = 0.5, print = true
+//             delta = 0.25, sigma = 1.0, tau = 0.1, require_onset = false, reach = 0.10,
+//             loc_err = 0.5, print = true
 #include <map>
 #include <set>
 #include <string>
