@@ -38,7 +38,7 @@ target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdl
 file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
 if(PR_MODEL_SRC)
   add_library(pr_model STATIC ${PR_MODEL_SRC})
-  target_link_libraries(pr_model PUBLIC pr_messages ${TORCH_LIBRARIES})
+  target_link_libraries(pr_model PUBLIC pr_nodes ${TORCH_LIBRARIES})
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.

@@ -34,36 +34,6 @@ std::vector<double> vector_from(const std::string& path, std::size_t n) {
   return a.data;
 }
 
-/// A BVH file's 22 joints resampled to `fps` by linear interpolation; `native_fps` is the file's.
-motion::Frames bvh_frames(const std::string& path, double fps, const std::string& scale, double* native_fps,
-                          std::string* dataset) {
-  Params p;
-  p.set("path", path);
-  if (!scale.empty()) p.set("scale", scale);
-  auto recs = open_bvh(p);
-  if (recs.empty()) throw DataError(path, "not a BVH file");
-  std::vector<BodySample> body;
-  read_recording_sequentially(1, recs[0], [&](const Envelope& e) {
-    if (const auto* b = e.get<BodyBatch>()) body.insert(body.end(), b->samples.begin(), b->samples.end());
-    if (const auto* r = e.get<ErrorReport>()) spdlog::warn("{}: {}", r->where, r->message);
-  });
-  if (body.size() < 2) throw DataError(path, "fewer than 2 frames");
-  if (native_fps) *native_fps = (body.size() - 1) / ns_to_s(body.back().t - body.front().t);
-  if (dataset) *dataset = recs[0].info.dataset;
-  motion::Frames out;
-  std::size_t i = 1;
-  for (std::int64_t k = 0;; ++k) {
-    const TimeNs t = body.front().t + static_cast<TimeNs>(std::llround(k * 1e9 / fps));
-    if (t > body.back().t) break;
-    while (body[i].t < t) ++i;
-    const double w = static_cast<double>(t - body[i - 1].t) / static_cast<double>(body[i].t - body[i - 1].t);
-    BodyPose p2;
-    for (int j = 0; j < 22; ++j) p2[j] = body[i - 1].joints[j] + w * (body[i].joints[j] - body[i - 1].joints[j]);
-    out.push_back(p2);
-  }
-  return out;
-}
-
 // One line of the body summary: what a person checks to see the mapping is plausible.
 struct BodySummary {
   double height = 0, feet = 0;
@@ -168,7 +138,7 @@ void add_motion_commands(CLI::App& app, int& rc) {
         }
         try {
           double native = 0;
-          const auto f = bvh_frames((*paths)[0], *fps, *scale, &native, nullptr);
+          const auto f = read_bvh_frames((*paths)[0], *fps, *scale, &native, nullptr);
           write_frames((*paths)[1], f);
           spdlog::info("bvh2joints: {} frames at {} fps (from {:.1f} fps) written to {}", f.size(), *fps, native, (*paths)[1]);
         } catch (const std::exception& e) {
@@ -195,7 +165,7 @@ void add_motion_commands(CLI::App& app, int& rc) {
         try {
           double native = 0;
           std::string dataset;
-          const auto f = bvh_frames(file, *fps, *scale, &native, &dataset);
+          const auto f = read_bvh_frames(file, *fps, *scale, &native, &dataset);
           const BodySummary s = summarise(f);
           std::cout << fmt::format("| {} | {} | {} | {:.1f} | {:.3f} | {:.3f} | {} |\n", fs::path(file).filename().string(), dataset,
                                    f.size(), native, s.height, s.feet, s.left_on_left ? "yes" : "NO");

@@ -12,6 +12,7 @@
 
 #include "nodes/readers/batch_source.hpp"
 #include "nodes/readers/bvh.hpp"
+#include "nodes/readers/stream_merger.hpp"
 
 namespace pr {
 namespace {
@@ -182,6 +183,35 @@ std::vector<Recording> open_bvh(const Params& p) {
 
   std::vector<Recording> out;
   for (const auto& path : expand_paths(items)) out.push_back(open_one(path, scale));
+  return out;
+}
+
+std::vector<BodyPose> read_bvh_frames(const std::string& path, double fps, const std::string& scale, double* native_fps,
+                                      std::string* dataset) {
+  Params p;
+  p.set("path", path);
+  if (!scale.empty()) p.set("scale", scale);
+  auto recs = open_bvh(p);
+  if (recs.empty()) throw DataError(path, "not a BVH file");
+  std::vector<BodySample> body;
+  read_recording_sequentially(1, recs[0], [&](const Envelope& e) {
+    if (const auto* b = e.get<BodyBatch>()) body.insert(body.end(), b->samples.begin(), b->samples.end());
+    if (const auto* r = e.get<ErrorReport>()) spdlog::warn("{}: {}", r->where, r->message);
+  });
+  if (body.size() < 2) throw DataError(path, "fewer than 2 frames");
+  if (native_fps) *native_fps = (body.size() - 1) / ns_to_s(body.back().t - body.front().t);
+  if (dataset) *dataset = recs[0].info.dataset;
+  std::vector<BodyPose> out;
+  std::size_t i = 1;
+  for (std::int64_t k = 0;; ++k) {
+    const TimeNs t = body.front().t + static_cast<TimeNs>(std::llround(k * 1e9 / fps));
+    if (t > body.back().t) break;
+    while (body[i].t < t) ++i;
+    const double w = static_cast<double>(t - body[i - 1].t) / static_cast<double>(body[i].t - body[i - 1].t);
+    BodyPose p2;
+    for (int j = 0; j < 22; ++j) p2[j] = body[i - 1].joints[j] + w * (body[i].joints[j] - body[i - 1].joints[j]);
+    out.push_back(p2);
+  }
   return out;
 }
 

@@ -12,6 +12,7 @@
 //   path   comma list of .bvh files or folders (a folder: every *.bvh in it, sorted by name); required
 //   scale  metres per BVH unit; default from the detected skeleton (Bandai-Namco cm: 0.01,
 //          CMU: 0.0254/0.45 = 0.056444); other skeletons must give it
+#include <string>
 #include <vector>
 
 #include "nodes/readers/reader.hpp"
@@ -19,5 +20,11 @@
 namespace pr {
 
 std::vector<Recording> open_bvh(const Params& p);
+
+/// A BVH file's 22 joints (Y-up metres) resampled to `fps` by linear interpolation; `native_fps`
+/// receives the file's rate and `dataset` the detected source. `scale` empty: the default.
+/// Throws DataError for a file that cannot be read; bad motion lines are logged and skipped.
+std::vector<BodyPose> read_bvh_frames(const std::string& path, double fps, const std::string& scale = "",
+                                      double* native_fps = nullptr, std::string* dataset = nullptr);
 
 }  // namespace pr

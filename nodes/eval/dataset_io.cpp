@@ -46,6 +46,9 @@ DatasetIndex read_index(const std::string& dir) {
       e.target = Vec3(c[0], c[1], c[2]);
       e.joints = s.value("joints", "");
       e.gaze = s.value("gaze", "");
+      e.features = s.value("features", "");
+      e.conditions = s.value("conditions", "");
+      e.text = s.value("text", "");
       idx.sequences.push_back(std::move(e));
     } catch (const json::exception& ex) {
       throw DataError(where, std::string("bad entry: ") + ex.what());

@@ -16,7 +16,8 @@ struct IndexEntry {
   std::string id, dataset, recording, action, split, frame;
   int n_frames = 0, prime_frame = 0;
   Vec3 target = Vec3::Zero();
-  std::string joints, gaze;  // relative paths; empty when absent
+  std::string joints, gaze, features, conditions;  // relative paths; empty when absent
+  std::string text;                                // the caption
 };
 
 struct DatasetIndex {

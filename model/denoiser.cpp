@@ -1,0 +1,375 @@
+#include "model/denoiser.hpp"
+
+#include <cctype>
+#include <cmath>
+#include <stdexcept>
+
+namespace pr::model {
+
+using torch::indexing::None;
+using torch::indexing::Slice;
+
+Condition condition_from_name(const std::string& name) {
+  if (name == "none" || name == "text") return Condition::none;
+  if (name == "goal-pose") return Condition::goal_pose;
+  if (name == "object-location") return Condition::object_location;
+  throw std::invalid_argument("unknown condition '" + name + "' (none, goal-pose, object-location)");
+}
+
+std::string condition_name(Condition c) {
+  switch (c) {
+    case Condition::goal_pose: return "goal-pose";
+    case Condition::object_location: return "object-location";
+    default: return "none";
+  }
+}
+
+int condition_dim(Condition c) {
+  switch (c) {
+    case Condition::goal_pose: return 198;
+    case Condition::object_location: return 135;
+    default: return 0;
+  }
+}
+
+torch::Tensor condition_vector(const torch::Tensor& c201, Condition c) {
+  TORCH_CHECK(c201.size(-1) == 201, "conditions must have 201 values, got ", c201.size(-1));
+  switch (c) {
+    case Condition::goal_pose: return c201.index({"...", Slice(0, 198)});
+    case Condition::object_location:
+      return torch::cat({c201.index({"...", Slice(0, 132)}), c201.index({"...", Slice(198, 201)})}, -1);
+    default: return {};
+  }
+}
+
+ModelConfig ModelConfig::reference() { return ModelConfig{}; }
+
+ModelConfig ModelConfig::small() {
+  ModelConfig c;
+  c.latent = 128;
+  c.layers = 4;
+  c.heads = 4;
+  c.ff = 256;
+  c.text_dim = 128;
+  c.text_layers = 1;
+  c.text_heads = 4;
+  c.text_ff = 256;
+  return c;
+}
+
+ModelConfig ModelConfig::named(const std::string& size) {
+  if (size == "reference") return reference();
+  if (size == "small") return small();
+  if (size == "tiny") {  // unit tests
+    ModelConfig c = small();
+    c.latent = 32;
+    c.layers = 2;
+    c.ff = 64;
+    c.text_dim = 32;
+    c.text_ff = 64;
+    return c;
+  }
+  throw std::invalid_argument("unknown model size '" + size + "' (reference, small, tiny)");
+}
+
+nlohmann::json ModelConfig::to_json() const {
+  return {{"latent", latent},         {"layers", layers},       {"heads", heads},
+          {"ff", ff},                 {"dropout", dropout},     {"text_dim", text_dim},
+          {"text_layers", text_layers}, {"text_heads", text_heads}, {"text_ff", text_ff},
+          {"max_text_tokens", max_text_tokens}, {"max_frames", max_frames}, {"condition", condition_name(condition)}};
+}
+
+ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
+  ModelConfig c;
+  c.latent = j.at("latent");
+  c.layers = j.at("layers");
+  c.heads = j.at("heads");
+  c.ff = j.at("ff");
+  c.dropout = j.at("dropout");
+  c.text_dim = j.at("text_dim");
+  c.text_layers = j.at("text_layers");
+  c.text_heads = j.at("text_heads");
+  c.text_ff = j.at("text_ff");
+  c.max_text_tokens = j.at("max_text_tokens");
+  c.max_frames = j.at("max_frames");
+  c.condition = condition_from_name(j.at("condition"));
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+Tokenizer::Tokenizer() {
+  for (const char* w : {"[PAD]", "[UNK]", "[CLS]", "[SEP]"}) {
+    ids_[w] = static_cast<std::int64_t>(vocab_.size());
+    vocab_.push_back(w);
+  }
+}
+
+std::vector<std::string> Tokenizer::words(const std::string& caption) {
+  std::vector<std::string> out;
+  std::string cur;
+  auto flush = [&] {
+    if (!cur.empty()) out.push_back(cur);
+    cur.clear();
+  };
+  for (unsigned char ch : caption) {
+    if (std::isspace(ch)) {
+      flush();
+    } else if (std::ispunct(ch)) {
+      flush();
+      out.push_back(std::string(1, static_cast<char>(ch)));
+    } else {
+      cur.push_back(static_cast<char>(std::tolower(ch)));
+    }
+  }
+  flush();
+  return out;
+}
+
+int Tokenizer::extend(const std::vector<std::string>& captions) {
+  int added = 0;
+  for (const auto& c : captions)
+    for (const auto& w : words(c))
+      if (ids_.emplace(w, static_cast<std::int64_t>(vocab_.size())).second) {
+        vocab_.push_back(w);
+        ++added;
+      }
+  return added;
+}
+
+std::vector<std::int64_t> Tokenizer::encode(const std::string& caption, int max_tokens) const {
+  std::vector<std::int64_t> ids{kCls};
+  for (const auto& w : words(caption)) {
+    if (static_cast<int>(ids.size()) + 1 >= max_tokens) break;  // keep room for [SEP]
+    auto it = ids_.find(w);
+    ids.push_back(it == ids_.end() ? kUnk : it->second);
+  }
+  ids.push_back(kSep);
+  return ids;
+}
+
+Tokenizer Tokenizer::from_json(const nlohmann::json& j) {
+  Tokenizer t;
+  const auto words = j.get<std::vector<std::string>>();
+  if (words.size() < 4 || words[0] != "[PAD]" || words[1] != "[UNK]" || words[2] != "[CLS]" || words[3] != "[SEP]")
+    throw std::runtime_error("tokenizer vocabulary must start with [PAD], [UNK], [CLS], [SEP]");
+  for (std::size_t i = 4; i < words.size(); ++i)
+    if (t.ids_.emplace(words[i], static_cast<std::int64_t>(t.vocab_.size())).second) t.vocab_.push_back(words[i]);
+  if (t.vocab_.size() != words.size()) throw std::runtime_error("tokenizer vocabulary has repeated words");
+  return t;
+}
+
+TokenBatch tokenize(const Tokenizer& tok, const std::vector<std::string>& captions, int max_tokens) {
+  std::vector<std::vector<std::int64_t>> rows;
+  std::size_t len = 1;
+  for (const auto& c : captions) {
+    rows.push_back(tok.encode(c, max_tokens));
+    len = std::max(len, rows.back().size());
+  }
+  const auto b = static_cast<std::int64_t>(rows.size()), l = static_cast<std::int64_t>(len);
+  auto ids = torch::full({b, l}, Tokenizer::kPad, torch::kInt64);
+  auto pad = torch::ones({b, l}, torch::kBool);
+  auto a = ids.accessor<std::int64_t, 2>();
+  auto p = pad.accessor<bool, 2>();
+  for (std::int64_t i = 0; i < b; ++i)
+    for (std::size_t k = 0; k < rows[i].size(); ++k) {
+      a[i][static_cast<std::int64_t>(k)] = rows[i][k];
+      p[i][static_cast<std::int64_t>(k)] = false;
+    }
+  return {ids, pad};
+}
+
+torch::Tensor sinusoidal_table(int max_len, int d) {
+  auto pos = torch::arange(max_len, torch::kFloat64).unsqueeze(1);
+  auto div = torch::exp(torch::arange(0, d, 2, torch::kFloat64) * (-std::log(10000.0) / d));
+  auto pe = torch::zeros({max_len, d}, torch::kFloat64);
+  pe.index_put_({Slice(), Slice(0, None, 2)}, torch::sin(pos * div));
+  pe.index_put_({Slice(), Slice(1, None, 2)}, torch::cos(pos * div));
+  return pe.to(torch::kFloat32);
+}
+
+// ---------------------------------------------------------------------------------------------
+AttentionImpl::AttentionImpl(int d, int heads, double dropout) : d_(d), heads_(heads), dropout_(dropout) {
+  if (d % heads != 0) throw std::invalid_argument("latent size must be a multiple of the heads");
+  // PyTorch's MultiheadAttention initialisation: Xavier-uniform in-projection, zero biases.
+  in_weight_ = register_parameter("in_proj_weight", torch::empty({3 * d, d}));
+  torch::nn::init::xavier_uniform_(in_weight_);
+  in_bias_ = register_parameter("in_proj_bias", torch::zeros({3 * d}));
+  out_ = register_module("out_proj", torch::nn::Linear(d, d));
+  torch::nn::init::zeros_(out_->bias);
+}
+
+torch::Tensor AttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& memory, const torch::Tensor& key_pad,
+                                     bool self_attention) {
+  const std::int64_t b = query.size(0), nq = query.size(1), dh = d_ / heads_;
+  torch::Tensor q, k, v;
+  if (self_attention) {
+    auto qkv = torch::nn::functional::linear(query, in_weight_, in_bias_).chunk(3, -1);
+    q = qkv[0], k = qkv[1], v = qkv[2];
+  } else {
+    q = torch::nn::functional::linear(query, in_weight_.index({Slice(0, d_)}), in_bias_.index({Slice(0, d_)}));
+    auto kv = torch::nn::functional::linear(memory, in_weight_.index({Slice(d_, None)}), in_bias_.index({Slice(d_, None)}))
+                  .chunk(2, -1);
+    k = kv[0], v = kv[1];
+  }
+  const auto nk = k.size(1);
+  q = q.view({b, nq, heads_, dh}).transpose(1, 2);  // [B, H, Nq, dh]
+  k = k.view({b, nk, heads_, dh}).transpose(1, 2);
+  v = v.view({b, nk, heads_, dh}).transpose(1, 2);
+  auto scores = torch::matmul(q * (1.0 / std::sqrt(static_cast<double>(dh))), k.transpose(-2, -1));  // [B, H, Nq, Nk]
+  if (key_pad.defined())
+    scores = scores.masked_fill(key_pad.view({b, 1, 1, nk}), -std::numeric_limits<float>::infinity());
+  auto w = torch::softmax(scores, -1);
+  if (is_training() && dropout_ > 0) w = torch::dropout(w, dropout_, true);
+  auto out = torch::matmul(w, v).transpose(1, 2).reshape({b, nq, d_});
+  return out_(out);
+}
+
+DecoderLayerImpl::DecoderLayerImpl(int d, int heads, int ff, double dropout) {
+  self_ = register_module("self_attn", Attention(d, heads, dropout));
+  cross_ = register_module("cross_attn", Attention(d, heads, dropout));
+  ff1_ = register_module("linear1", torch::nn::Linear(d, ff));
+  ff2_ = register_module("linear2", torch::nn::Linear(ff, d));
+  norm1_ = register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+  norm2_ = register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+  norm3_ = register_module("norm3", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+  drop_ = register_module("dropout", torch::nn::Dropout(dropout));
+}
+
+torch::Tensor DecoderLayerImpl::forward(torch::Tensor x, const torch::Tensor& frame_pad, const torch::Tensor& memory,
+                                        const torch::Tensor& memory_pad) {
+  x = norm1_(x + drop_(self_(x, x, frame_pad, true)));
+  x = norm2_(x + drop_(cross_(x, memory, memory_pad, false)));
+  return norm3_(x + drop_(ff2_(drop_(torch::gelu(ff1_(x))))));
+}
+
+EncoderLayerImpl::EncoderLayerImpl(int d, int heads, int ff, double dropout) {
+  self_ = register_module("self_attn", Attention(d, heads, dropout));
+  ff1_ = register_module("linear1", torch::nn::Linear(d, ff));
+  ff2_ = register_module("linear2", torch::nn::Linear(ff, d));
+  norm1_ = register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+  norm2_ = register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+  drop_ = register_module("dropout", torch::nn::Dropout(dropout));
+}
+
+torch::Tensor EncoderLayerImpl::forward(torch::Tensor x, const torch::Tensor& pad) {
+  x = norm1_(x + drop_(self_(x, x, pad, true)));
+  return norm2_(x + drop_(ff2_(drop_(torch::gelu(ff1_(x))))));
+}
+
+TextEncoderImpl::TextEncoderImpl(const ModelConfig& c, std::int64_t vocab) : dim_(c.text_dim) {
+  embed_ = register_module("embedding", torch::nn::Embedding(vocab, c.text_dim));
+  layers_ = register_module("layers", torch::nn::ModuleList());
+  for (int i = 0; i < c.text_layers; ++i) layers_->push_back(EncoderLayer(c.text_dim, c.text_heads, c.text_ff, c.dropout));
+  pe_ = sinusoidal_table(c.max_text_tokens, c.text_dim);
+}
+
+torch::Tensor TextEncoderImpl::forward(const torch::Tensor& ids, const torch::Tensor& pad) {
+  TORCH_CHECK(ids.size(1) <= pe_.size(0), "captions are limited to ", pe_.size(0), " tokens");
+  if (pe_.device() != ids.device()) pe_ = pe_.to(ids.device());
+  auto x = embed_(ids) + pe_.index({Slice(0, ids.size(1))}).unsqueeze(0);
+  for (const auto& layer : *layers_) x = layer->as<EncoderLayer>()->forward(x, pad);
+  return x;
+}
+
+void TextEncoderImpl::grow_vocabulary(std::int64_t vocab) {
+  const auto old = embed_->weight.size(0);
+  if (vocab <= old) return;
+  torch::NoGradGuard no_grad;
+  auto bigger = torch::nn::Embedding(vocab, dim_);
+  bigger->to(embed_->weight.device());
+  bigger->weight.index({Slice(0, old)}).copy_(embed_->weight);
+  embed_ = replace_module("embedding", bigger);
+}
+
+// ---------------------------------------------------------------------------------------------
+Conditioning Conditioning::select(const torch::Tensor& index) const {
+  Conditioning c;
+  c.text = text.index_select(0, index);
+  c.text_pad = text_pad.index_select(0, index);
+  if (cond.defined()) c.cond = cond.index_select(0, index);
+  if (frame_pad.defined()) c.frame_pad = frame_pad.index_select(0, index);
+  return c;
+}
+
+Conditioning Conditioning::concat(const Conditioning& o) const {
+  Conditioning c;
+  c.text = torch::cat({text, o.text});
+  c.text_pad = torch::cat({text_pad, o.text_pad});
+  if (cond.defined()) c.cond = torch::cat({cond, o.cond});
+  if (frame_pad.defined()) c.frame_pad = torch::cat({frame_pad, o.frame_pad});
+  return c;
+}
+
+DenoiserImpl::DenoiserImpl(const ModelConfig& c, std::int64_t vocab) : config_(c) {
+  const int d = c.latent;
+  text_ = register_module("text_encoder", TextEncoder(c, vocab));
+  input_ = register_module("input_process", torch::nn::Linear(kFeatureDim, d));
+  time1_ = register_module("time_embed1", torch::nn::Linear(d, d));
+  time2_ = register_module("time_embed2", torch::nn::Linear(d, d));
+  text_proj_ = register_module("embed_text", torch::nn::Linear(c.text_dim, d));
+  if (condition_dim(c.condition) > 0) {
+    // Zero-initialised so fine-tuning starts exactly at the pretrained model (spec §4's recommendation).
+    cond_proj_ = register_module("embed_condition", torch::nn::Linear(condition_dim(c.condition), d));
+    torch::NoGradGuard no_grad;
+    cond_proj_->weight.zero_();
+    cond_proj_->bias.zero_();
+  }
+  layers_ = register_module("decoder", torch::nn::ModuleList());
+  for (int i = 0; i < c.layers; ++i) layers_->push_back(DecoderLayer(d, c.heads, c.ff, c.dropout));
+  output_ = register_module("output_process", torch::nn::Linear(d, kFeatureDim));
+  pos_drop_ = register_module("position_dropout", torch::nn::Dropout(c.dropout));
+  pe_ = sinusoidal_table(c.max_frames, d);  // not a parameter: not learned, not saved
+}
+
+torch::Tensor DenoiserImpl::encode_text(const TokenBatch& tokens, const torch::Tensor& drop) {
+  const auto device = input_->weight.device();
+  auto feats = text_(tokens.ids.to(device), tokens.pad.to(device));
+  if (drop.defined()) feats = feats * (~drop.to(device)).to(feats.dtype()).view({-1, 1, 1});
+  return feats;
+}
+
+torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tensor& t, const Conditioning& c) {
+  const auto n = x_t.size(1);
+  TORCH_CHECK(x_t.size(2) == kFeatureDim, "motion must be [B, N, 263]");
+  TORCH_CHECK(n <= pe_.size(0), "at most ", pe_.size(0), " frames");
+  if (pe_.device() != x_t.device()) pe_ = pe_.to(x_t.device());
+  // Timestep token e_t = MLP(PE[t]); memory z̃_t = text_proj(text) + e_t + Linear(c).
+  auto e_t = time2_(torch::silu(time1_(pe_.index_select(0, t))));  // [B, d]
+  auto bias = e_t;
+  if (cond_proj_) {
+    TORCH_CHECK(c.cond.defined() && c.cond.size(1) == cond_proj_->weight.size(1), "the model needs a ",
+                cond_proj_->weight.size(1), "-dim condition vector");
+    bias = bias + cond_proj_(c.cond.to(e_t.dtype()));
+  }
+  auto memory = text_proj_(c.text) + bias.unsqueeze(1);
+  auto h = pos_drop_(input_(x_t) + pe_.index({Slice(0, n)}).unsqueeze(0));
+  for (const auto& layer : *layers_) h = layer->as<DecoderLayer>()->forward(h, c.frame_pad, memory, c.text_pad);
+  return output_(h);
+}
+
+std::int64_t DenoiserImpl::denoiser_parameters() const {
+  std::int64_t n = 0;
+  for (const auto& p : named_parameters())
+    if (p.key().rfind("text_encoder.", 0) != 0) n += p.value().numel();
+  return n;
+}
+
+std::vector<std::string> copy_matching_parameters(const torch::nn::Module& from, torch::nn::Module& to) {
+  torch::NoGradGuard no_grad;
+  auto src = from.named_parameters();
+  std::vector<std::string> untouched;
+  for (auto& p : to.named_parameters()) {
+    const auto* s = src.find(p.key());
+    if (s && s->sizes() == p.value().sizes()) {
+      p.value().copy_(*s);
+    } else if (s && s->dim() == 2 && p.value().dim() == 2 && s->size(1) == p.value().size(1) &&
+               s->size(0) < p.value().size(0)) {
+      p.value().index({Slice(0, s->size(0))}).copy_(*s);  // a grown vocabulary: the known words' rows
+    } else {
+      untouched.push_back(p.key());
+    }
+  }
+  return untouched;
+}
+
+}  // namespace pr::model

@@ -1,0 +1,94 @@
+#pragma once
+// Training the denoiser (diffusion-model.md §6): text-motion corpora, batches with frame masks,
+// L_simple (+ L_joint through the differentiable g), AdamW, EMA, and checkpoints that carry their
+// whole configuration. Every step's randomness is seeded from (seed, step), so a resumed run
+// continues exactly as an uninterrupted one.
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <torch/torch.h>
+#include <vector>
+
+#include "model/denoiser.hpp"
+#include "model/diffusion.hpp"
+
+namespace pr::model {
+
+/// One training motion: de-normalised features [n, 263] (float32), its caption and, for curated
+/// P&R sequences, the 201-dim conditions row.
+struct MotionItem {
+  std::string id, caption;
+  torch::Tensor features, conditions;
+};
+
+/// The text-motion corpus for pretraining from BVH files or folders (Bandai-Namco: captions from
+/// the content and style labels of the file name; CMU: the trial description of
+/// cmu_trial_descriptions.csv beside the files). Clips go through g⁻¹ at 20 fps. Files that cannot
+/// be read are logged and skipped; `skipped` counts them.
+std::vector<MotionItem> bvh_corpus(const std::vector<std::string>& paths, int* skipped = nullptr);
+/// The caption a BVH file gets ("" when none is known).
+std::string bvh_caption(const std::string& path);
+
+/// The sequences of a curated dataset with features (`split`: train, test or all).
+std::vector<MotionItem> curated_corpus(const std::string& dataset_dir, const std::string& split);
+
+/// Feature mean and HumanML3D-grouped std over a corpus, [263] float32 each.
+std::pair<torch::Tensor, torch::Tensor> feature_statistics(const std::vector<MotionItem>& items);
+
+struct TrainOptions {
+  int steps = 1000, batch = 64;
+  double lr = 1e-4;
+  double ema = 0.9999;      // β_ema; with ema_warmup the step-k decay is min(β, (1+k)/(10+k))
+  bool ema_warmup = true;   // deviation for short runs: a 0.9999 EMA barely moves in a few thousand steps
+  double p_uncond = 0.2;    // text dropped per sample (CFG)
+  bool joint_loss = false;  // L_joint (fine-tuning)
+  int max_frames = 150;     // N for pretraining crops; fine-tuning sequences longer than this are cut
+  bool random_crop = true;  // MDM's crop (pretraining); false: whole sequences (fine-tuning)
+  std::uint64_t seed = 1;
+  nlohmann::json to_json() const;
+};
+
+/// Everything a checkpoint holds.
+struct TrainingState {
+  ModelConfig config;
+  Tokenizer tokenizer;
+  torch::Tensor mean, std;  // [263] float32, the normalisation the model was trained with
+  Denoiser model{nullptr}, ema{nullptr};
+  std::shared_ptr<torch::optim::AdamW> optimizer;
+  std::int64_t step = 0;
+  nlohmann::json info;  // stage, options, corpus and parent checkpoints (free-form, saved as JSON)
+  torch::Device device = torch::kCPU;
+};
+
+/// A fresh model (and its EMA copy and optimiser) for `config`, initialised from `seed`.
+TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer, torch::Tensor mean, torch::Tensor std,
+                                 double lr, torch::Device device, std::uint64_t seed = 1);
+/// A fine-tuning state from a (pretrained) checkpoint: the pretrained EMA weights, a condition
+/// projection for `condition` (zero-initialised), the vocabulary extended by `captions`, a new optimiser.
+TrainingState fine_tuning_state(const TrainingState& pretrained, Condition condition,
+                                const std::vector<std::string>& captions, double lr, std::uint64_t seed = 1);
+
+/// One optimisation step on a batch drawn from `items` (seeded by options.seed and state.step).
+/// Returns the losses {total, simple, joint}.
+struct StepLoss {
+  double total = 0, simple = 0, joint = 0;
+};
+StepLoss train_step(TrainingState& state, const std::vector<MotionItem>& items, const TrainOptions& options,
+                    const Schedule& schedule);
+
+/// The loss (no update, eval mode) of the batch `seed` draws: a fixed yardstick for progress.
+double evaluation_loss(TrainingState& state, const std::vector<MotionItem>& items, const TrainOptions& options,
+                       const Schedule& schedule, std::uint64_t seed);
+
+/// Writes the checkpoint atomically (temporary file, then rename).
+void save_checkpoint(const std::string& path, const TrainingState& state);
+/// Reads a checkpoint; throws std::runtime_error naming the file when it is not one.
+TrainingState load_checkpoint(const std::string& path, torch::Device device = torch::kCPU);
+
+/// Normalised features → joints [.., N, 22, 3] with a state's statistics.
+torch::Tensor joints_from_normalised(const torch::Tensor& x, const TrainingState& state);
+
+/// Deterministic per-(seed, k) value for seeding generators.
+std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t k);
+
+}  // namespace pr::model

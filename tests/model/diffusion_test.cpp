@@ -1,0 +1,355 @@
+// The diffusion model at a tiny size: schedule values (diffusion-model.md §5), mask plumbing,
+// guidance, DDIM determinism, training, checkpoints and resuming, and DNO (dno.md).
+#include <filesystem>
+#include <fstream>
+#include <gtest/gtest.h>
+
+#include "model/denoiser.hpp"
+#include "model/diffusion.hpp"
+#include "model/dno.hpp"
+#include "model/training.hpp"
+#include "util/test_util.hpp"
+
+namespace pr::model {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A few random "motions" (normalised features) with captions and conditions.
+std::vector<MotionItem> toy_corpus(int n = 6) {
+  torch::manual_seed(7);
+  std::vector<MotionItem> items;
+  for (int i = 0; i < n; ++i) {
+    MotionItem m;
+    m.id = "m" + std::to_string(i);
+    m.caption = i % 2 ? "The person moves across and picks an object." : "The person moves across and puts an object.";
+    const int len = 12 + 2 * i;
+    auto base = torch::linspace(0, 1, len).unsqueeze(1) * torch::randn({1, kFeatureDim});
+    m.features = (0.1 * base + 0.05 * torch::randn({len, kFeatureDim})).to(torch::kFloat32);
+    m.conditions = 0.3 * torch::randn({201});
+    items.push_back(m);
+  }
+  return items;
+}
+
+TrainingState tiny_state(Condition c = Condition::none, const std::vector<MotionItem>& items = toy_corpus()) {
+  ModelConfig cfg = ModelConfig::named("tiny");
+  cfg.condition = c;
+  Tokenizer tok;
+  std::vector<std::string> caps;
+  for (const auto& m : items) caps.push_back(m.caption);
+  tok.extend(caps);
+  return new_training_state(cfg, tok, torch::zeros({kFeatureDim}), torch::ones({kFeatureDim}), 1e-3, torch::kCPU);
+}
+
+TrainOptions tiny_options() {
+  TrainOptions o;
+  o.batch = 4;
+  o.max_frames = 24;
+  o.seed = 3;
+  return o;
+}
+
+Conditioning conditioning_for(TrainingState& s, int b, std::int64_t n) {
+  std::vector<std::string> caps(b, "The person moves across and picks an object.");
+  auto tokens = tokenize(s.tokenizer, caps, s.config.max_text_tokens);
+  Conditioning c;
+  c.text = s.model->encode_text(tokens);
+  c.text_pad = tokens.pad;
+  c.frame_pad = torch::zeros({b, n}, torch::kBool);
+  if (condition_dim(s.config.condition) > 0) c.cond = 0.2 * torch::randn({b, condition_dim(s.config.condition)});
+  return c;
+}
+
+TEST(Diffusion, CosineScheduleMatchesTheSpecValues) {
+  const Schedule s = Schedule::cosine(50);
+  EXPECT_NEAR(s.betas[0], 0.0017475135, 1e-10);
+  EXPECT_NEAR(s.betas[1], 0.0036889547, 1e-10);
+  EXPECT_NEAR(s.betas[24], 0.0593536643, 1e-10);
+  EXPECT_NEAR(s.betas[48], 0.7497570035, 1e-10);
+  EXPECT_DOUBLE_EQ(s.betas[49], 0.999);
+  EXPECT_NEAR(s.alphas_cumprod[0], 0.9982524865, 1e-10);
+  EXPECT_NEAR(s.alphas_cumprod[24], 0.4938435904, 1e-10);
+  EXPECT_NEAR(s.alphas_cumprod[49], 9.7119302987e-07, 1e-16);
+  EXPECT_NEAR(std::exp(s.log_variance(1)), 1.1871956675e-03, 1e-12);
+  EXPECT_DOUBLE_EQ(s.log_variance(0), s.log_variance(1));
+  EXPECT_NEAR(s.c1(0), 1.0, 1e-12);
+  EXPECT_NEAR(s.c2(0), 0.0, 1e-12);
+  EXPECT_DOUBLE_EQ(s.alphas_cumprod_prev[0], 1.0);
+}
+
+TEST(Diffusion, RespacingKeepsTheStridedStepsAndTheirAlphaBars) {
+  const Schedule s = Schedule::cosine(50);
+  const Schedule r = s.respaced(10);
+  ASSERT_EQ(r.size(), 10);
+  for (int k = 0; k < 10; ++k) {
+    EXPECT_EQ(r.steps[k], 5 * k);
+    EXPECT_NEAR(r.alphas_cumprod[k], s.alphas_cumprod[5 * k], 1e-12);
+  }
+  const Schedule same = s.respaced(50);
+  for (int k = 0; k < 50; ++k) EXPECT_NEAR(same.betas[k], s.betas[k], 1e-12);
+  EXPECT_EQ(s.respaced(7).size(), 7);  // no stride gives 7 of 50: evenly spaced
+  EXPECT_THROW(s.respaced(51), std::invalid_argument);
+}
+
+TEST(Diffusion, TokenizerSplitsWordsAndPunctuation) {
+  Tokenizer t;
+  EXPECT_EQ(t.extend({"The person picks an object."}), 6);
+  EXPECT_EQ(Tokenizer::words("A person: Start Walk-Stop."),
+            (std::vector<std::string>{"a", "person", ":", "start", "walk", "-", "stop", "."}));
+  const auto ids = t.encode("the person jumps", 32);
+  ASSERT_EQ(ids.size(), 5u);
+  EXPECT_EQ(ids.front(), Tokenizer::kCls);
+  EXPECT_EQ(ids[3], Tokenizer::kUnk);
+  EXPECT_EQ(ids.back(), Tokenizer::kSep);
+  EXPECT_EQ(Tokenizer::from_json(t.to_json()).encode("the person jumps", 32), ids);
+}
+
+TEST(Diffusion, ReferenceSizeHasThePapersParameterCount) {
+  ModelConfig c = ModelConfig::reference();
+  c.condition = Condition::goal_pose;
+  Denoiser m(c, 100);
+  const double millions = m->denoiser_parameters() / 1e6;
+  EXPECT_GT(millions, 26.0);
+  EXPECT_LT(millions, 26.7);
+}
+
+TEST(Diffusion, ConditionVectorsAreTheSpecSlices) {
+  auto c = torch::arange(201, torch::kFloat32).unsqueeze(0);
+  auto g = condition_vector(c, Condition::goal_pose);
+  auto o = condition_vector(c, Condition::object_location);
+  ASSERT_EQ(g.size(1), 198);
+  ASSERT_EQ(o.size(1), 135);
+  EXPECT_EQ(g[0][197].item<float>(), 197);
+  EXPECT_EQ(o[0][131].item<float>(), 131);
+  EXPECT_EQ(o[0][132].item<float>(), 198);
+}
+
+TEST(Diffusion, OneTextTokenEqualsTheSameTokenPaddedAndMasked) {
+  TrainingState s = tiny_state(Condition::object_location);
+  s.model->eval();
+  torch::manual_seed(1);
+  const int b = 2, n = 10;
+  auto x = torch::randn({b, n, kFeatureDim});
+  auto t = torch::tensor({3, 40}, torch::kInt64);
+  Conditioning one;
+  one.text = torch::randn({b, 1, s.config.text_dim});
+  one.text_pad = torch::zeros({b, 1}, torch::kBool);
+  one.cond = torch::randn({b, 135});
+  Conditioning padded = one;
+  padded.text = torch::cat({one.text, 5 * torch::randn({b, 3, s.config.text_dim})}, 1);
+  padded.text_pad = torch::cat({one.text_pad, torch::ones({b, 3}, torch::kBool)}, 1);
+  torch::NoGradGuard ng;
+  auto a = s.model->forward(x, t, one), c = s.model->forward(x, t, padded);
+  EXPECT_LT((a - c).abs().max().item<double>(), 1e-5);
+  // Padded frames do not change the valid ones either.
+  Conditioning framed = one;
+  framed.frame_pad = torch::cat({torch::zeros({b, n}, torch::kBool), torch::ones({b, 4}, torch::kBool)}, 1);
+  auto longer = s.model->forward(torch::cat({x, torch::randn({b, 4, kFeatureDim})}, 1), t, framed);
+  EXPECT_LT((longer.narrow(1, 0, n) - a).abs().max().item<double>(), 1e-5);
+}
+
+TEST(Diffusion, GuidanceScaleOneEqualsTheConditionalModel) {
+  TrainingState s = tiny_state(Condition::goal_pose);
+  s.model->eval();
+  torch::NoGradGuard ng;
+  const Schedule sch = Schedule::cosine(50);
+  Conditioning c = conditioning_for(s, 3, 8);
+  auto x = torch::randn({3, 8, kFeatureDim});
+  Guided g1(s.model, sch, c, 1.0), g0(s.model, sch, c, 0.0);
+  auto t = torch::full({3}, 20, torch::kInt64);
+  auto cond = s.model->forward(x, t, c);
+  EXPECT_LT((g1(x, 20) - cond).abs().max().item<double>(), 1e-5);
+  Conditioning u = c;
+  u.text = torch::zeros_like(c.text);
+  EXPECT_LT((g0(x, 20) - s.model->forward(x, t, u)).abs().max().item<double>(), 1e-5);
+  EXPECT_GT((g0(x, 20) - cond).abs().max().item<double>(), 1e-4);  // the two passes differ
+}
+
+TEST(Diffusion, DdimIsDeterministicAndDdpmFollowsTheSeed) {
+  TrainingState s = tiny_state();
+  s.model->eval();
+  torch::NoGradGuard ng;
+  const Schedule sch = Schedule::cosine(50);
+  Conditioning c = conditioning_for(s, 2, 8);
+  Guided g(s.model, sch, c, 2.5);
+  auto z = torch::randn({2, 8, kFeatureDim});
+  auto a = ddim_sample(g.fn(), sch, z), b = ddim_sample(g.fn(), sch, z);
+  EXPECT_TRUE(torch::equal(a, b));
+  EXPECT_TRUE(torch::isfinite(a).all().item<bool>());
+  torch::manual_seed(5);
+  auto p = ddpm_sample(g.fn(), sch.respaced(10), z);
+  torch::manual_seed(5);
+  auto q = ddpm_sample(g.fn(), sch.respaced(10), z);
+  EXPECT_TRUE(torch::equal(p, q));
+  EXPECT_FALSE(torch::equal(p, a));
+}
+
+TEST(Diffusion, TrainingLowersTheLoss) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::object_location, items);
+  TrainOptions o = tiny_options();
+  o.joint_loss = true;
+  o.random_crop = false;
+  const Schedule sch = Schedule::cosine(50);
+  double before = 0, after = 0;
+  for (std::uint64_t k = 0; k < 4; ++k) before += evaluation_loss(s, items, o, sch, 100 + k);
+  for (int i = 0; i < 60; ++i) {
+    const StepLoss l = train_step(s, items, o, sch);
+    ASSERT_TRUE(std::isfinite(l.total));
+    EXPECT_NEAR(l.total, l.simple + l.joint, 1e-5);
+  }
+  for (std::uint64_t k = 0; k < 4; ++k) after += evaluation_loss(s, items, o, sch, 100 + k);
+  EXPECT_LT(after, 0.7 * before) << before << " → " << after;
+  EXPECT_EQ(s.step, 60);
+}
+
+TEST(Diffusion, SaveLoadGivesIdenticalOutputs) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::goal_pose, items);
+  const Schedule sch = Schedule::cosine(50);
+  for (int i = 0; i < 3; ++i) train_step(s, items, tiny_options(), sch);
+  s.info["stage"] = "test";
+  const std::string path = test::temp_dir("ckpt") + "/model.pt";
+  save_checkpoint(path, s);
+  TrainingState r = load_checkpoint(path);
+  EXPECT_EQ(r.step, 3);
+  EXPECT_EQ(r.info["stage"], "test");
+  EXPECT_EQ(r.config.to_json(), s.config.to_json());
+  EXPECT_EQ(r.tokenizer.to_json(), s.tokenizer.to_json());
+  torch::NoGradGuard ng;
+  s.ema->eval();
+  Conditioning c = conditioning_for(s, 2, 9);
+  auto x = torch::randn({2, 9, kFeatureDim});
+  auto t = torch::tensor({1, 30}, torch::kInt64);
+  EXPECT_TRUE(torch::equal(s.ema->forward(x, t, c), r.ema->forward(x, t, c)));
+  s.model->eval();
+  r.model->eval();
+  EXPECT_TRUE(torch::equal(s.model->forward(x, t, c), r.model->forward(x, t, c)));
+  // Not a checkpoint: a clear error naming the file.
+  const std::string bad = test::temp_dir("ckpt") + "/bad.pt";
+  std::ofstream(bad) << "not a checkpoint";
+  try {
+    load_checkpoint(bad);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.pt"), std::string::npos);
+  }
+}
+
+TEST(Diffusion, ResumeContinuesIdentically) {
+  const auto items = toy_corpus();
+  const Schedule sch = Schedule::cosine(50);
+  const TrainOptions o = tiny_options();
+  TrainingState straight = tiny_state(Condition::none, items);
+  for (int i = 0; i < 6; ++i) train_step(straight, items, o, sch);
+
+  TrainingState first = tiny_state(Condition::none, items);
+  for (int i = 0; i < 3; ++i) train_step(first, items, o, sch);
+  const std::string path = test::temp_dir("resume") + "/model.pt";
+  save_checkpoint(path, first);
+  TrainingState resumed = load_checkpoint(path);
+  for (const auto& p : first.model->named_parameters())
+    ASSERT_TRUE(torch::equal(p.value(), resumed.model->named_parameters()[p.key()])) << "loaded " << p.key();
+  train_step(first, items, o, sch);
+  train_step(resumed, items, o, sch);
+  for (const auto& p : first.model->named_parameters())
+    ASSERT_TRUE(torch::equal(p.value(), resumed.model->named_parameters()[p.key()])) << "one step " << p.key();
+  for (int i = 0; i < 2; ++i) train_step(resumed, items, o, sch);
+
+  auto a = straight.model->named_parameters(), b = resumed.model->named_parameters();
+  for (const auto& p : a) EXPECT_TRUE(torch::equal(p.value(), b[p.key()])) << p.key();
+  auto ea = straight.ema->named_parameters(), eb = resumed.ema->named_parameters();
+  for (const auto& p : ea) EXPECT_TRUE(torch::equal(p.value(), eb[p.key()])) << p.key();
+}
+
+TEST(Diffusion, FineTuningStartsAtThePretrainedModel) {
+  const auto items = toy_corpus();
+  TrainingState pre = tiny_state(Condition::none, items);
+  const Schedule sch = Schedule::cosine(50);
+  for (int i = 0; i < 3; ++i) train_step(pre, items, tiny_options(), sch);
+  TrainingState ft = fine_tuning_state(pre, Condition::object_location, {"A person jumps over a box."}, 5e-5);
+  EXPECT_GT(ft.tokenizer.size(), pre.tokenizer.size());
+  torch::NoGradGuard ng;
+  pre.ema->eval();
+  ft.model->eval();
+  Conditioning c = conditioning_for(pre, 2, 7);
+  Conditioning cf = c;
+  cf.cond = torch::randn({2, 135});
+  auto x = torch::randn({2, 7, kFeatureDim});
+  auto t = torch::tensor({4, 44}, torch::kInt64);
+  EXPECT_LT((pre.ema->forward(x, t, c) - ft.model->forward(x, t, cf)).abs().max().item<double>(), 1e-6);
+}
+
+TEST(Dno, DecorrelationOfAConstantNoiseCountsEveryLevel) {
+  // Length 4: levels of length 4 and 2, each contributes mean(z·roll z)² = 1.
+  EXPECT_NEAR(decorrelation(torch::ones({3, 4})).item<double>(), 2.0, 1e-12);
+  EXPECT_NEAR(decorrelation(torch::ones({3, 8})).item<double>(), 3.0, 1e-12);
+  // White noise is nearly uncorrelated.
+  torch::manual_seed(2);
+  EXPECT_LT(decorrelation(torch::randn({263, 64})).item<double>(), 1e-3);
+}
+
+TEST(Dno, JerkAndGoalLossesByHand) {
+  // One sample of 6 valid frames (of 8): the right wrist moves by k³ cm along x, so the third
+  // difference is a constant 6 cm; the goal is 10 cm from the last valid frame's wrist.
+  auto X = torch::zeros({1, 8, 22, 3});
+  for (int k = 0; k < 8; ++k) X[0][k][21][0] = 0.01 * k * k * k;
+  X[0][7][21][0] = 100;  // a padded frame: ignored
+  DnoTargets t;
+  t.goal = Condition::object_location;
+  t.start_pose = torch::zeros({1, 22, 3});
+  t.location = torch::tensor({{1.25 + 0.1, 0.0, 0.0}});
+  t.lengths = torch::tensor({6}, torch::kInt64);
+  const DnoLosses l = dno_losses(X, t, 0.5);
+  EXPECT_NEAR(l.init.item<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(l.goal_distance.item<double>(), 0.1, 1e-6);
+  EXPECT_NEAR(l.goal.item<double>(), 0.01, 1e-6);
+  EXPECT_NEAR(l.jerk.item<double>(), 0.06, 1e-6);
+  EXPECT_NEAR(l.total.item<double>(), 0.01 + 0.03, 1e-6);
+}
+
+TEST(Dno, LowersTheGoalLossOnAFixedModel) {
+  TrainingState s = tiny_state(Condition::object_location);
+  const Schedule sch = Schedule::cosine(50);
+  torch::manual_seed(11);
+  const int b = 2, n = 12;
+  Conditioning c = conditioning_for(s, b, n);
+  c.text = c.text.detach();
+  DnoTargets t;
+  t.goal = Condition::object_location;
+  t.start_pose = torch::zeros({b, 22, 3});
+  t.location = torch::tensor({{0.3, 0.9, 0.5}, {-0.2, 1.0, 0.4}});
+  t.lengths = torch::tensor({12, 9}, torch::kInt64);
+  t.mean = s.mean;
+  t.std = s.std;
+  DnoOptions o;
+  o.iterations = 30;
+  o.warmup = 5;
+  o.steps = 5;
+  o.lr = 0.1;
+  auto z = torch::randn({b, n, kFeatureDim});
+  const DnoResult r = optimise_noise(s.model, sch, c, z, t, o);
+  ASSERT_EQ(r.joints.sizes(), (std::vector<std::int64_t>{b, n, 22, 3}));
+  for (int k = 0; k < b; ++k) {
+    EXPECT_LT(r.goal_after[k], 0.8 * r.goal_before[k]) << k;
+    EXPECT_EQ(r.iterations[k], 30);
+  }
+  // Checkpointed and plain back-propagation give the same optimisation.
+  o.iterations = 3;
+  o.checkpoint = true;
+  torch::manual_seed(5);  // the decorrelation pads with fresh noise
+  const DnoResult a = optimise_noise(s.model, sch, c, z, t, o);
+  o.checkpoint = false;
+  torch::manual_seed(5);
+  const DnoResult p = optimise_noise(s.model, sch, c, z, t, o);
+  EXPECT_LT((a.x0 - p.x0).abs().max().item<double>(), 1e-4);
+  // Stopping at a distance met from the start runs one iteration only.
+  o.stop_distance = 100;
+  const DnoResult stop = optimise_noise(s.model, sch, c, z, t, o);
+  EXPECT_EQ(stop.iterations, (std::vector<int>{1, 1}));
+  EXPECT_TRUE(s.model->parameters()[0].requires_grad());  // the model is unfrozen afterwards
+}
+
+}  // namespace
+}  // namespace pr::model
