@@ -1,5 +1,7 @@
 #include "model/denoiser.hpp"
 
+#include "model/fast_ops.hpp"
+
 #include <cctype>
 #include <cmath>
 #include <stdexcept>
@@ -203,11 +205,11 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& query, const torch::Te
   const std::int64_t b = query.size(0), nq = query.size(1), dh = d_ / heads_;
   torch::Tensor q, k, v;
   if (self_attention) {
-    auto qkv = torch::nn::functional::linear(query, in_weight_, in_bias_).chunk(3, -1);
+    auto qkv = linear(query, in_weight_, in_bias_).chunk(3, -1);
     q = qkv[0], k = qkv[1], v = qkv[2];
   } else {
-    q = torch::nn::functional::linear(query, in_weight_.index({Slice(0, d_)}), in_bias_.index({Slice(0, d_)}));
-    auto kv = torch::nn::functional::linear(memory, in_weight_.index({Slice(d_, None)}), in_bias_.index({Slice(d_, None)}))
+    q = linear(query, in_weight_.index({Slice(0, d_)}), in_bias_.index({Slice(0, d_)}));
+    auto kv = linear(memory, in_weight_.index({Slice(d_, None)}), in_bias_.index({Slice(d_, None)}))
                   .chunk(2, -1);
     k = kv[0], v = kv[1];
   }
@@ -215,13 +217,13 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& query, const torch::Te
   q = q.view({b, nq, heads_, dh}).transpose(1, 2);  // [B, H, Nq, dh]
   k = k.view({b, nk, heads_, dh}).transpose(1, 2);
   v = v.view({b, nk, heads_, dh}).transpose(1, 2);
-  auto scores = torch::matmul(q * (1.0 / std::sqrt(static_cast<double>(dh))), k.transpose(-2, -1));  // [B, H, Nq, Nk]
+  auto scores = batched_matmul(q * (1.0 / std::sqrt(static_cast<double>(dh))), k, true);  // [B, H, Nq, Nk]
   if (key_pad.defined())
     scores = scores.masked_fill(key_pad.view({b, 1, 1, nk}), -std::numeric_limits<float>::infinity());
-  auto w = torch::softmax(scores, -1);
+  auto w = torch::_softmax(scores, -1, false);  // softmax without its dtype dispatch (2x faster here)
   if (is_training() && dropout_ > 0) w = torch::dropout(w, dropout_, true);
-  auto out = torch::matmul(w, v).transpose(1, 2).reshape({b, nq, d_});
-  return out_(out);
+  auto out = batched_matmul(w, v).transpose(1, 2).reshape({b, nq, d_});
+  return linear(out, out_);
 }
 
 DecoderLayerImpl::DecoderLayerImpl(int d, int heads, int ff, double dropout) {
@@ -239,7 +241,7 @@ torch::Tensor DecoderLayerImpl::forward(torch::Tensor x, const torch::Tensor& fr
                                         const torch::Tensor& memory_pad) {
   x = norm1_(x + drop_(self_(x, x, frame_pad, true)));
   x = norm2_(x + drop_(cross_(x, memory, memory_pad, false)));
-  return norm3_(x + drop_(ff2_(drop_(torch::gelu(ff1_(x))))));
+  return norm3_(x + drop_(linear(drop_(torch::gelu(linear(x, ff1_))), ff2_)));
 }
 
 EncoderLayerImpl::EncoderLayerImpl(int d, int heads, int ff, double dropout) {
@@ -253,7 +255,7 @@ EncoderLayerImpl::EncoderLayerImpl(int d, int heads, int ff, double dropout) {
 
 torch::Tensor EncoderLayerImpl::forward(torch::Tensor x, const torch::Tensor& pad) {
   x = norm1_(x + drop_(self_(x, x, pad, true)));
-  return norm2_(x + drop_(ff2_(drop_(torch::gelu(ff1_(x))))));
+  return norm2_(x + drop_(linear(drop_(torch::gelu(linear(x, ff1_))), ff2_)));
 }
 
 TextEncoderImpl::TextEncoderImpl(const ModelConfig& c, std::int64_t vocab) : dim_(c.text_dim) {
@@ -334,17 +336,17 @@ torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tenso
   TORCH_CHECK(n <= pe_.size(0), "at most ", pe_.size(0), " frames");
   if (pe_.device() != x_t.device()) pe_ = pe_.to(x_t.device());
   // Timestep token e_t = MLP(PE[t]); memory z̃_t = text_proj(text) + e_t + Linear(c).
-  auto e_t = time2_(torch::silu(time1_(pe_.index_select(0, t))));  // [B, d]
+  auto e_t = linear(torch::silu(linear(pe_.index_select(0, t), time1_)), time2_);  // [B, d]
   auto bias = e_t;
   if (cond_proj_) {
     TORCH_CHECK(c.cond.defined() && c.cond.size(1) == cond_proj_->weight.size(1), "the model needs a ",
                 cond_proj_->weight.size(1), "-dim condition vector");
-    bias = bias + cond_proj_(c.cond.to(e_t.dtype()));
+    bias = bias + linear(c.cond.to(e_t.dtype()), cond_proj_);
   }
-  auto memory = text_proj_(c.text) + bias.unsqueeze(1);
-  auto h = pos_drop_(input_(x_t) + pe_.index({Slice(0, n)}).unsqueeze(0));
+  auto memory = linear(c.text, text_proj_) + bias.unsqueeze(1);
+  auto h = pos_drop_(linear(x_t, input_) + pe_.index({Slice(0, n)}).unsqueeze(0));
   for (const auto& layer : *layers_) h = layer->as<DecoderLayer>()->forward(h, c.frame_pad, memory, c.text_pad);
-  return output_(h);
+  return linear(h, output_);
 }
 
 std::int64_t DenoiserImpl::denoiser_parameters() const {

@@ -1,12 +1,17 @@
 // primereach-model — the commands that need libtorch (started by `primereach` for them).
 #include <CLI/CLI.hpp>
 #include <cstdlib>
+#include <malloc.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include "app/model/commands.hpp"
 
 int main(int argc, char** argv) {
+  // Keep freed tensor memory in the heap: glibc otherwise maps and unmaps every large tensor, and
+  // the page faults cost more than the arithmetic at the small model size (up to 4x for linear).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   auto logger = spdlog::stderr_color_mt("primereach");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%^[%l]%$ %v");
@@ -17,6 +22,9 @@ int main(int argc, char** argv) {
   auto* bench = app.add_subcommand("bench", "benchmarks that need libtorch");
   bench->require_subcommand(1);
   pr::model_cli::add_bench_features(*bench, rc);
+  pr::model_cli::add_bench_model(*bench, rc);
+  pr::model_cli::add_train(app, rc);
+  pr::model_cli::add_generate(app, rc);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <gtest/gtest.h>
 
+#include "model/fast_ops.hpp"
 #include "model/denoiser.hpp"
 #include "model/diffusion.hpp"
 #include "model/dno.hpp"
@@ -59,6 +60,24 @@ Conditioning conditioning_for(TrainingState& s, int b, std::int64_t n) {
   c.frame_pad = torch::zeros({b, n}, torch::kBool);
   if (condition_dim(s.config.condition) > 0) c.cond = 0.2 * torch::randn({b, condition_dim(s.config.condition)});
   return c;
+}
+
+TEST(Diffusion, BatchedMatmulMatchesLibtorchWithGradients) {
+  EXPECT_TRUE(fast_batched_matmul_available());
+  torch::manual_seed(4);
+  for (bool tb : {false, true}) {
+    auto a = torch::randn({2, 3, 5, 7}, torch::requires_grad());
+    auto b = torch::randn(tb ? std::vector<std::int64_t>{2, 3, 4, 7} : std::vector<std::int64_t>{2, 3, 7, 4},
+                          torch::requires_grad());
+    auto w = torch::randn({2, 3, 5, 4});
+    auto ours = batched_matmul(a, b, tb);
+    auto ref = torch::matmul(a, tb ? b.transpose(-2, -1) : b);
+    EXPECT_LT((ours - ref).abs().max().item<double>(), 1e-5);
+    auto ga = torch::autograd::grad({(ours * w).sum()}, {a, b});
+    auto gr = torch::autograd::grad({(ref * w).sum()}, {a, b});
+    EXPECT_LT((ga[0] - gr[0]).abs().max().item<double>(), 1e-5);
+    EXPECT_LT((ga[1] - gr[1]).abs().max().item<double>(), 1e-5);
+  }
 }
 
 TEST(Diffusion, CosineScheduleMatchesTheSpecValues) {
