@@ -21,7 +21,16 @@ void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);
 
-/// `primereach evaluate --dataset D --out OUT --split S` (ground truth and Static); prints the table.
-int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split);
+/// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.
+struct Prediction {
+  std::string dir, method, condition;
+};
+/// `primereach evaluate --dataset D --out OUT --split S [--pred P --method M --condition C]...`
+/// (ground truth, Static and the predictions); prints the table.
+int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split,
+                     const std::vector<Prediction>& predictions = {});
+
+/// Runs primereach-model (beside this binary) with `args` and waits; returns its exit code.
+int run_model_command(const std::vector<std::string>& args);
 
 }  // namespace pr::cli

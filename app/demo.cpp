@@ -11,6 +11,7 @@
 #include "app/blas_check.hpp"
 #include "app/cli.hpp"
 #include "app/curation_graph.hpp"
+#include "app/demo_model.hpp"
 #include "graphs/runner.hpp"
 #include "nodes/sim/scenario.hpp"
 
@@ -39,6 +40,8 @@ void add_demo(CLI::App& app, int& rc) {
     std::string data = default_data_dir();
     int recordings = 3, objects = 12, threads = 0;
     double minutes = 4;
+    bool no_model = false;
+    ModelStageOptions model;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--out", o->out, "output folder")->capture_default_str();
@@ -47,6 +50,13 @@ void add_demo(CLI::App& app, int& rc) {
   cmd->add_option("--minutes", o->minutes, "length of each generated recording")->capture_default_str();
   cmd->add_option("--objects", o->objects, "objects per generated recording")->capture_default_str();
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  cmd->add_flag("--no-model", o->no_model, "curate and evaluate the ground truth only (no training or generation)");
+  cmd->add_option("--size", o->model.size, "model size: small, tiny or reference")->capture_default_str();
+  cmd->add_option("--pretrain-steps", o->model.pretrain_steps, "text pretraining steps")->capture_default_str();
+  cmd->add_option("--finetune-steps", o->model.finetune_steps, "fine-tuning steps per condition")->capture_default_str();
+  cmd->add_option("--dno-iters", o->model.dno_iters, "L_opt iterations (at most; a sequence stops at its goal)")->capture_default_str();
+  cmd->add_option("--dno-steps", o->model.dno_steps, "DDIM steps inside L_opt")->capture_default_str();
+  cmd->add_option("--seed", o->model.seed, "seed of training and generation")->capture_default_str();
   cmd->callback([o, &rc] {
     auto t0 = std::chrono::steady_clock::now();
     warn_if_blas_slow();
@@ -128,8 +138,31 @@ void add_demo(CLI::App& app, int& rc) {
       if (split == "all") std::cout << fmt::format("({}: one recording, no test split: every sequence)\n", c.name);
       if (evaluate_dataset(c.dir, o->out + "/evaluation/" + c.name, split) != kOk) ++failures;
     }
-    std::cout << fmt::format("\ndatasets under {0}/datasets, Table 1 in {0}/table1.md, evaluations under {0}/evaluation ({1:.1f} s)\n", o->out,
-                             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    // The model: pretrain, fine-tune on every curated training split with motion, generate and
+    // evaluate the generated recordings' test split (the only dataset here with a real one).
+    if (!o->no_model && failures == 0) {
+      ModelStageOptions m = o->model;
+      m.out = o->out;
+      m.threads = o->threads;
+      m.eval_dataset = o->out + "/datasets/generated";
+      for (const Curated& c : evaluations) {
+        const auto& all = c.stats["datasets"]["all"];
+        if (all.is_object() && all["train"].get<int>() > 0 && all["sequences"].get<int>() > all["no_motion"].get<int>())
+          m.train_datasets.push_back(c.dir);
+      }
+      if (fs::exists(d + "/mocap/bandai/dataset-1/data")) m.bvh = {d + "/mocap/bandai/dataset-1/data", d + "/mocap/cmu"};
+      try {
+        if (run_model_stage(m) != kOk) ++failures;
+      } catch (const std::exception& e) {
+        spdlog::error("demo: {}", e.what());
+        ++failures;
+      }
+    }
+    std::cout << fmt::format("\ndatasets under {0}/datasets, Table 1 in {0}/table1.md, evaluations under {0}/evaluation{2} "
+                             "({1:.1f} s)\n",
+                             o->out, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                             o->no_model ? "" : fmt::format(", models under {0}/models, predictions under {0}/predictions, "
+                                                            "their evaluations under {0}/eval", o->out));
     rc = failures ? kSoftware : kOk;
   });
 }

@@ -221,11 +221,18 @@ int evaluate_logged(const EvaluateOptions& o) {
 
 }  // namespace
 
-int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split) {
+int evaluate_dataset(const std::string& dataset, const std::string& out, const std::string& split,
+                     const std::vector<Prediction>& predictions) {
   EvaluateOptions o;
   o.dataset = dataset;
   o.out = out;
   o.split = split;
+  for (const Prediction& p : predictions) {
+    o.preds.push_back(p.dir);
+    o.methods.push_back(p.method);
+    o.conditions.push_back(p.condition);
+  }
+  if (!predictions.empty()) o.plot = predictions.back().method;
   return evaluate_logged(o);
 }
 
