@@ -63,7 +63,7 @@ int run_model_stage(const ModelStageOptions& o) {
   const std::string pre = models + "/pretrained.pt";
   std::vector<std::string> args{"train", "--out", pre, "--size", size, "--steps", std::to_string(o.pretrain_steps),
                                 "--batch", std::to_string(o.pretrain_batch), "--max-frames", std::to_string(o.pretrain_frames),
-                                "--seed", std::to_string(o.seed)};
+                                "--lr", fmt::format("{}", o.pretrain_lr), "--seed", std::to_string(o.seed)};
   if (!o.bvh.empty()) {
     args.push_back("--bvh");
     args.insert(args.end(), o.bvh.begin(), o.bvh.end());
@@ -77,7 +77,7 @@ int run_model_stage(const ModelStageOptions& o) {
   for (const std::string cond : {"none", "goal-pose", "object-location"}) {
     std::vector<std::string> a{"train", "--init", pre, "--condition", cond, "--out", models + "/finetuned-" + cond + ".pt",
                                "--steps", std::to_string(o.finetune_steps), "--batch", std::to_string(o.finetune_batch),
-                               "--seed", std::to_string(o.seed)};
+                               "--lr", fmt::format("{}", o.finetune_lr), "--seed", std::to_string(o.seed)};
     a.push_back("--dataset");
     a.insert(a.end(), o.train_datasets.begin(), o.train_datasets.end());
     run(a);
@@ -92,14 +92,16 @@ int run_model_stage(const ModelStageOptions& o) {
   }
   for (const Method& m : methods) {
     std::vector<std::string> a{"generate", "--checkpoint", m.checkpoint, "--dataset", o.eval_dataset, "--out",
-                               preds + "/" + m.slug, "--method", m.name, "--seed", std::to_string(o.seed)};
+                               preds + "/" + m.slug, "--method", m.name, "--seed", std::to_string(o.seed), "--batch",
+                               std::to_string(o.generate_batch)};
     if (!m.condition.empty()) {
       a.push_back("--condition");
       a.push_back(m.condition);
     }
     if (m.dno) {
       for (const std::string& s : {std::string("--dno-iters"), std::to_string(o.dno_iters), std::string("--dno-steps"),
-                                   std::to_string(o.dno_steps), std::string("--dno-stop"), fmt::format("{}", o.dno_stop)})
+                                   std::to_string(o.dno_steps), std::string("--dno-stop"), fmt::format("{}", o.dno_stop),
+                                   std::string("--dno-lr"), fmt::format("{}", o.dno_lr)})
         a.push_back(s);
     }
     run(a);

@@ -10,10 +10,13 @@ struct ModelStageOptions {
   std::vector<std::string> bvh;             // the pretraining corpus (empty: the curated training text)
   std::vector<std::string> train_datasets;  // curated folders whose train split fine-tunes
   std::string eval_dataset;                 // the curated folder whose test split is generated
-  int pretrain_steps = 1500, pretrain_batch = 32, pretrain_frames = 96;
-  int finetune_steps = 600, finetune_batch = 16;
-  int dno_iters = 30, dno_steps = 10;
-  double dno_stop = 0.05;
+  // Sized for about 15 minutes on 2 cores: far shorter schedules than the paper's (600K and 250K
+  // steps), so the learning rates are higher than its 1e-4 and 5e-5.
+  int pretrain_steps = 500, pretrain_batch = 32, pretrain_frames = 96;
+  int finetune_steps = 250, finetune_batch = 16;
+  double pretrain_lr = 3e-4, finetune_lr = 3e-4;
+  int dno_iters = 16, dno_steps = 4, generate_batch = 64;
+  double dno_lr = 0.1, dno_stop = 0.05;
   int threads = 0;
   unsigned long seed = 1;
 };

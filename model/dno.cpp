@@ -117,6 +117,8 @@ DnoResult optimise_noise(Denoiser model, const Schedule& model_schedule, const C
   r.goal_before.assign(B, 0);
   r.goal_after.assign(B, 0);
   const double b1 = 0.9, b2 = 0.999, eps = 1e-8;
+  // DNO warms up over 50 of its 500 iterations; shorter runs keep that tenth.
+  const int warmup = std::min(o.warmup, std::max(1, o.iterations / 10));
 
   for (int k = 0; k < o.iterations; ++k) {
     std::vector<std::int64_t> active;
@@ -186,7 +188,7 @@ DnoResult optimise_noise(Denoiser model, const Schedule& model_schedule, const C
     auto g = grad.index_select(0, keep_t);
     g = g / g.flatten(1).norm(2, 1).clamp_min(1e-12).view({-1, 1, 1});
     auto idx = rows.index_select(0, keep_t);
-    const double lr = o.lr * std::min(1.0, o.warmup > 0 ? double(k) / o.warmup : 1.0) *
+    const double lr = o.lr * std::min(1.0, warmup > 0 ? double(k) / warmup : 1.0) *
                       0.5 * (std::cos(M_PI * k / o.iterations) + 1);
     const double step = k + 1;
     auto mb = b1 * m.index_select(0, idx) + (1 - b1) * g;

@@ -17,7 +17,7 @@ namespace pr::model {
 struct DnoOptions {
   int iterations = 400;         // M
   double lr = 0.05;             // initial learning rate
-  int warmup = 50;              // lr·k/warmup for k < warmup
+  int warmup = 50;              // lr·k/warmup for k < warmup (at most a tenth of the iterations)
   int steps = 50;               // DDIM steps inside the optimisation (respaced from the model's)
   double guidance = 2.5;        // CFG scale of the sampler
   double decorrelation = 1000;  // weight of the noise decorrelation term

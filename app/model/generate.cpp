@@ -48,7 +48,10 @@ std::vector<GeneratedMotion> generate_motions(model::TrainingState& state, const
                    [&](std::size_t a, std::size_t b) { return items[a].features.size(0) < items[b].features.size(0); });
   std::vector<GeneratedMotion> out(items.size());
   const int batch = std::max(1, g.batch);
-  ProgressBar bar(g.dno.iterations > 0 ? "generate+L_opt" : "generate", static_cast<long>(items.size()));
+  // Progress in sequences, or with L_opt in iterations over all batches.
+  const long batches = (static_cast<long>(items.size()) + batch - 1) / batch;
+  const bool lopt = g.dno.iterations > 0;
+  ProgressBar bar(lopt ? "L_opt" : "generate", lopt ? batches * g.dno.iterations : static_cast<long>(items.size()));
   long done = 0;
   for (std::size_t k0 = 0; k0 < order.size(); k0 += batch) {
     const std::size_t k1 = std::min(order.size(), k0 + batch);
@@ -92,10 +95,10 @@ std::vector<GeneratedMotion> generate_motions(model::TrainingState& state, const
       t.std = state.std;
       model::DnoOptions o = g.dno;
       o.guidance = g.guidance;
-      const long base = done;
+      const long base = static_cast<long>(k0 / batch) * o.iterations;
       o.progress = [&](int it, int active, double goal) {
-        bar.update(base, fmt::format("batch {}-{}: iteration {}/{}, {} optimising, goal {:.3f} m", k0 + 1, k1, it + 1,
-                                     o.iterations, active, goal));
+        bar.update(base + it + 1, fmt::format("sequences {}-{}: {} optimising, mean goal distance {:.3f} m", k0 + 1, k1,
+                                              active, goal));
       };
       torch::manual_seed(model::mix_seed(g.seed, 0xD0 + k0));
       {
@@ -122,7 +125,7 @@ std::vector<GeneratedMotion> generate_motions(model::TrainingState& state, const
       }
     }
     done += B;
-    bar.update(done, fmt::format("{} sequences", done));
+    if (!lopt) bar.update(done, fmt::format("{} sequences", done));
   }
   bar.finish(fmt::format("{} sequences", items.size()));
   if (log) log(fmt::format("generated {} sequences", items.size()));

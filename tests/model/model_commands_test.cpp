@@ -1,0 +1,131 @@
+// `primereach train`, `generate` and `evaluate` end to end at the tiny size on a dataset curated
+// from generated recordings: pretrain → fine-tune → resume → generate (with and without L_opt) →
+// evaluate; and the errors bad input gets.
+#include <filesystem>
+#include <fstream>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "model/training.hpp"
+#include "nodes/io/npy.hpp"
+#include "util/scenario_util.hpp"
+#include "util/test_util.hpp"
+
+namespace pr {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+json read_json(const std::string& path) {
+  std::ifstream in(path);
+  return json::parse(in);
+}
+
+// The evaluation tests' four generated recordings (the seeded split, by name, makes one of them test).
+const std::string& dataset() {
+  static const std::string dir = [] {
+    const std::string d = test::temp_dir("model_cmds") + "/ds";
+    std::string paths;
+    for (int s = 1; s <= 4; ++s) paths += " " + test::scenario("eval_rec" + std::to_string(s), 120, 6, s);
+    EXPECT_EQ(test::run_binary("curate --format adt" + paths + " --out " + d, d + ".log"), 0) << test::read_text(d + ".log");
+    return d;
+  }();
+  return dir;
+}
+
+int test_sequences(const std::string& ds) {
+  const json index = read_json(ds + "/index.json");
+  int n = 0;
+  for (const auto& s : index["sequences"]) n += s["split"] == "test" && s["n_frames"].get<int>() > 0;
+  return n;
+}
+
+TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
+  const std::string& ds = dataset();
+  const int n_test = test_sequences(ds);
+  ASSERT_GT(n_test, 0);
+  const std::string d = test::temp_dir("model_cmds_run");
+  const std::string pre = d + "/pre.pt", ft = d + "/ft.pt";
+  ASSERT_EQ(test::run_binary("train --size tiny --dataset " + ds + " --steps 6 --batch 4 --out " + pre + " --threads 1",
+                             d + "/pre.log"),
+            0)
+      << test::read_text(d + "/pre.log");
+  ASSERT_EQ(test::run_binary("train --init " + pre + " --dataset " + ds + " --condition object-location --steps 4 --batch 4 --out " +
+                                 ft + " --threads 1",
+                             d + "/ft.log"),
+            0)
+      << test::read_text(d + "/ft.log");
+  EXPECT_TRUE(fs::exists(ft + ".loss.csv"));
+  // Resuming to more steps continues from the checkpoint.
+  ASSERT_EQ(test::run_binary("train --resume " + ft + " --steps 6 --out " + ft + " --threads 1", d + "/resume.log"), 0)
+      << test::read_text(d + "/resume.log");
+  {
+    const model::TrainingState s = model::load_checkpoint(ft);
+    EXPECT_EQ(s.step, 6);
+    EXPECT_EQ(s.config.condition, model::Condition::object_location);
+    EXPECT_EQ(s.info["stage"], "finetune");
+    EXPECT_TRUE(s.info.contains("parent"));
+  }
+  const std::string plain = d + "/pred-plain", lopt = d + "/pred-lopt";
+  ASSERT_EQ(test::run_binary("generate --checkpoint " + ft + " --dataset " + ds + " --out " + plain + " --steps 5 --seed 4 --threads 1",
+                             d + "/gen.log"),
+            0)
+      << test::read_text(d + "/gen.log");
+  ASSERT_EQ(test::run_binary("generate --checkpoint " + ft + " --dataset " + ds + " --out " + lopt +
+                                 " --dno-iters 2 --dno-steps 2 --seed 4 --threads 1 --method lopt",
+                             d + "/lopt.log"),
+            0)
+      << test::read_text(d + "/lopt.log");
+  const json g = read_json(lopt + "/generation.json");
+  EXPECT_EQ(g["seed"], 4);
+  EXPECT_EQ(g["condition"], "object-location");
+  EXPECT_EQ(g["dno"]["iterations"], 2);
+  ASSERT_EQ(g["sequences"].size(), static_cast<std::size_t>(n_test));
+  for (const auto& s : g["sequences"]) {
+    const NpyArray a = read_npy(lopt + "/" + s["id"].get<std::string>() + ".npy");
+    ASSERT_EQ(a.shape.size(), 3u);
+    EXPECT_EQ(a.shape[0], s["frames"].get<std::size_t>());
+    EXPECT_EQ(a.shape[1], 22u);
+    EXPECT_EQ(s["dno_iterations"], 2);
+  }
+  // The same seed gives the same motion.
+  const std::string again = d + "/pred-again";
+  ASSERT_EQ(test::run_binary("generate --checkpoint " + ft + " --dataset " + ds + " --out " + again + " --steps 5 --seed 4 --threads 1",
+                             d + "/again.log"),
+            0);
+  for (const auto& f : fs::directory_iterator(plain))
+    if (f.path().extension() == ".npy")
+      EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(again) / f.path().filename()).string()).data);
+  // evaluate reads the predictions: every test sequence evaluated, none skipped.
+  ASSERT_EQ(test::run_binary("evaluate --strict --dataset " + ds + " --pred " + plain + " --method plain --condition object-location --pred " +
+                                 lopt + " --method lopt --condition object-location --out " + d + "/eval",
+                             d + "/eval.log"),
+            0)
+      << test::read_text(d + "/eval.log");
+  const json m = read_json(d + "/eval/metrics.json");
+  int rows = 0;
+  for (const auto& r : m["per_sequence"]) rows += r["method"] == "lopt";
+  EXPECT_EQ(rows, n_test);
+}
+
+TEST(ModelCommands, BadInputGetsClearErrors) {
+  const std::string d = test::temp_dir("model_cmds_bad");
+  test::write_text(d + "/bad.pt", "not a checkpoint");
+  EXPECT_EQ(test::run_binary("generate --checkpoint " + d + "/bad.pt --dataset " + dataset() + " --out " + d + "/p", d + "/1.log"), 65);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/1.log"), "bad.pt"));
+  EXPECT_FALSE(fs::exists(d + "/p"));
+  EXPECT_EQ(test::run_binary("train --dataset " + d + "/nothing --out " + d + "/x.pt", d + "/2.log"), 65);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/2.log"), "nothing"));
+  EXPECT_EQ(test::run_binary("train --dataset " + dataset() + " --size huge --out " + d + "/x.pt", d + "/3.log"), 64);
+  EXPECT_FALSE(fs::exists(d + "/x.pt"));
+  EXPECT_EQ(test::run_binary("train --dataset " + dataset() + " --device tpu --out " + d + "/x.pt", d + "/4.log"), 64);
+  // A text-only model cannot optimise towards a goal it is not told.
+  const std::string pre = d + "/pre.pt";
+  ASSERT_EQ(test::run_binary("train --size tiny --dataset " + dataset() + " --steps 1 --batch 2 --out " + pre, d + "/5.log"), 0);
+  EXPECT_EQ(test::run_binary("generate --checkpoint " + pre + " --dataset " + dataset() + " --dno-iters 2 --out " + d + "/q", d + "/6.log"), 64);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/6.log"), "goal"));
+}
+
+}  // namespace
+}  // namespace pr
