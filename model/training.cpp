@@ -339,7 +339,7 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
   torch::serialize::InputArchive root;
   nlohmann::json meta;
   try {
-    root.load_from(path);
+    root.load_from(path, device);  // a checkpoint saved on another device loads onto this one
     c10::IValue m;
     root.read("meta", m);
     meta = nlohmann::json::parse(m.toStringRef());

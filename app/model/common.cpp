@@ -25,6 +25,18 @@ torch::Device setup_device(const std::string& device, int threads) {
   throw std::invalid_argument("--device must be cpu or cuda, got '" + device + "'");
 }
 
+int run_reporting(const char* what, const std::function<int()>& body) {
+  try {
+    return body();
+  } catch (const std::invalid_argument& e) {
+    spdlog::error("{}: {}", what, e.what());
+    return kUsage;
+  } catch (const std::exception& e) {
+    spdlog::error("{}: {}", what, e.what());
+    return kDataErr;
+  }
+}
+
 std::string format_duration(double s) {
   if (!(s >= 0) || s > 1e7) return "--";
   if (s < 60) return fmt::format("{:.1f}s", s);

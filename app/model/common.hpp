@@ -1,6 +1,7 @@
 #pragma once
 // What the model commands share: thread and device set-up, and a progress bar on stderr.
 #include <chrono>
+#include <functional>
 #include <string>
 #include <torch/torch.h>
 
@@ -28,6 +29,10 @@ class ProgressBar {
   double interval_s_;
   std::chrono::steady_clock::time_point t0_, last_;
 };
+
+/// Runs a command body; logs what it throws as "<what>: message" and maps it to an exit code
+/// (std::invalid_argument: usage, 64; anything else: unusable input, 65).
+int run_reporting(const char* what, const std::function<int()>& body);
 
 /// Seconds as "4m35s" / "12.3s".
 std::string format_duration(double s);

@@ -226,17 +226,7 @@ void add_generate(CLI::App& app, int& rc) {
       ->capture_default_str();
   cmd->add_option("--device", a->device, "cpu or cuda")->capture_default_str();
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = all cores)");
-  cmd->callback([a, &rc] {
-    try {
-      rc = run_generate(*a);
-    } catch (const std::invalid_argument& e) {
-      spdlog::error("generate: {}", e.what());
-      rc = kUsage;
-    } catch (const std::exception& e) {
-      spdlog::error("generate: {}", e.what());
-      rc = kDataErr;
-    }
-  });
+  cmd->callback([a, &rc] { rc = run_reporting("generate", [&] { return run_generate(*a); }); });
 }
 
 }  // namespace pr::model_cli

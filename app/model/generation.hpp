@@ -17,7 +17,13 @@ struct GenerateOptions {
   int batch = 32;
   std::uint64_t seed = 1;
   model::Condition goal = model::Condition::none;  // L_opt's goal
-  model::DnoOptions dno{.iterations = 0};          // iterations > 0: DDIM + noise optimisation
+  model::DnoOptions dno = no_noise_optimisation();  // iterations > 0: DDIM + noise optimisation
+
+  static model::DnoOptions no_noise_optimisation() {
+    model::DnoOptions o;
+    o.iterations = 0;
+    return o;
+  }
 };
 
 struct GeneratedMotion {

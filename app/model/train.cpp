@@ -175,15 +175,7 @@ void add_train(CLI::App& app, int& rc) {
       rc = kUsage;
       return;
     }
-    try {
-      rc = run_train(*a);
-    } catch (const std::invalid_argument& e) {
-      spdlog::error("train: {}", e.what());
-      rc = kUsage;
-    } catch (const std::exception& e) {
-      spdlog::error("train: {}", e.what());
-      rc = kDataErr;
-    }
+    rc = run_reporting("train", [&] { return run_train(*a); });
   });
 }
 
