@@ -35,14 +35,17 @@ target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdl
 
 # model/: libtorch code. Kept in few translation units (each costs ~30 s to compile), and out of
 # the curation path: the tool starts in milliseconds without it.
+# The generator node needs libtorch, so it is built here rather than with the other nodes.
 file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
+list(APPEND PR_MODEL_SRC ${CMAKE_CURRENT_SOURCE_DIR}/nodes/generator.cpp)
 if(PR_MODEL_SRC)
   add_library(pr_model STATIC ${PR_MODEL_SRC})
-  target_link_libraries(pr_model PUBLIC pr_nodes ${TORCH_LIBRARIES})
+  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES})
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
 file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp)
+list(FILTER PR_NODES_SRC EXCLUDE REGEX "/nodes/generator\\.cpp$")
 add_library(pr_nodes STATIC ${PR_NODES_SRC})
 target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads OpenSSL::Crypto)
 
@@ -60,7 +63,7 @@ target_link_libraries(primereach PRIVATE pr_graphs CLI11::CLI11 ${CMAKE_DL_LIBS}
 
 if(PR_MODEL_SRC)
   file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)
-  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp)
+  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp)
   target_link_libraries(primereach-model PRIVATE pr_graphs pr_model CLI11::CLI11 ${CMAKE_DL_LIBS})
   add_dependencies(primereach primereach-model)
 endif()

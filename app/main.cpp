@@ -8,14 +8,19 @@
 #include <spdlog/spdlog.h>
 
 #include "app/cli.hpp"
+#include "app/run_cmd.hpp"
 
 namespace {
 
-// Commands that need libtorch live in primereach-model, next to this binary.
+// Commands that need libtorch live in primereach-model, next to this binary: training,
+// generation, their benchmarks, graphs with a generator node, and the node list (which has it).
 bool is_model_command(int argc, char** argv) {
   if (argc < 2) return false;
   const std::string a = argv[1];
-  if (a == "train" || a == "generate") return true;
+  if (a == "train" || a == "generate" || a == "nodes") return true;
+  if (a == "run")
+    for (int i = 2; i < argc; ++i)
+      if (pr::cli::graph_needs_model(argv[i])) return true;
   return a == "bench" && argc >= 3 && (std::strcmp(argv[2], "model") == 0 || std::strcmp(argv[2], "features") == 0);
 }
 

@@ -141,7 +141,7 @@ Registry::Registry() {
             {{"out", "required — dataset folder"}, {"split_seed", "0"}, {"train_fraction", "0.7"}, {"print", "true"}}},
            factory<DatasetWriter>());
   add_node({"metrics", "", "the paper's six metrics per sequence and dataset, tables (shared by all streams)",
-            "StreamInfo, Sequence (canonical)", "everything (pass-through); on finish the results folder",
+            "StreamInfo, Sequence (canonical), GeneratedSequence", "everything (pass-through); on finish the results folder",
             {{"out", "required — results folder"}, {"pred", "predictions folder: <id>.npy (N,22,3)"},
              {"method", "pred's folder name"}, {"condition", "unspecified — table block"},
              {"split", "test — test | all"}, {"theta0", "auto — degrees, or fitted on the training gaze"},
@@ -149,8 +149,8 @@ Registry::Registry() {
              {"require_onset", "false"}, {"reach", "0.10"}, {"loc_err", "0.5"}, {"print", "true"}}},
            factory<MetricsNode>());
   add_node({"event_log", "", "events, primes, discards, sequences, errors as JSON lines (stdout or file)",
-            "EventBatch, Prime, Discard, Sequence, ErrorReport", "everything (pass-through)",
-            {{"file", "- (stdout)"}, {"kinds", "event,prime,discard,sequence,error"}}},
+            "EventBatch, Prime, Discard, Sequence, GeneratedSequence, ErrorReport", "everything (pass-through)",
+            {{"file", "- (stdout)"}, {"kinds", "event,prime,discard,sequence,generated,error"}}},
            factory<EventLog>());
   add_node({"zmq_sink", "", "sends everything to another process (PUSH), with back-pressure", "any", "nothing",
             {{"endpoint", "required — e.g. tcp://127.0.0.1:5555"},

@@ -69,7 +69,7 @@ RunStats stats_of(const Counters& c, std::int64_t recordings, double seconds) {
   RunStats s;
   s.recordings = recordings;
   s.envelopes = c.envelopes;
-  for (int t : {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 100, 101}) {
+  for (int t : {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 100, 101}) {
     auto type = static_cast<MsgType>(t);
     std::int64_t r = c.read_by_type[Counters::slot(type)], o = c.out_by_type[Counters::slot(type)];
     if (r) s.samples[to_string(type)] = r;

@@ -185,6 +185,21 @@ struct PayloadWriter {
     }
     if (!s.gaze.empty()) put_column(pk, "gaze", s.gaze);
   }
+  void operator()(const GeneratedSequence& g) {
+    std::vector<double> joints;
+    joints.reserve(g.joints.size() * kBodyJoints * 3);
+    for (const auto& f : g.joints) for (const auto& j : f) put_vec3(joints, j);
+    pk.pack_map(9);
+    key(pk, "id"); pk.pack(g.id);
+    key(pk, "dataset"); pk.pack(g.dataset);
+    key(pk, "recording"); pk.pack(g.recording);
+    key(pk, "method"); pk.pack(g.method);
+    key(pk, "condition"); pk.pack(g.condition);
+    key(pk, "n_frames"); pk.pack_uint64(g.joints.size());
+    put_column(pk, "joints", joints);
+    key(pk, "dno_iterations"); pk.pack_int32(g.dno_iterations);
+    key(pk, "goal_distance_m"); pk.pack_double(g.goal_distance_m);
+  }
   void operator()(const EndOfStream& e) {
     pk.pack_map(3);
     key(pk, "recording"); pk.pack(e.recording);
@@ -549,6 +564,24 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       if (m.find("gaze")) s.gaze = m.column<double>("gaze", static_cast<std::size_t>(std::max(0, s.n_frames)) * 3);
       return s;
     }
+    case MsgType::kGenerated: {
+      MapView m(o, ctx);
+      GeneratedSequence g;
+      g.id = m.str("id");
+      g.dataset = m.str("dataset");
+      g.recording = m.str("recording");
+      g.method = m.str("method");
+      g.condition = m.str("condition");
+      const std::uint64_t frames = m.u64("n_frames");
+      if (frames > bytes / (kBodyJoints * 3 * 8) + 1) fail(ctx + ": frame count exceeds the payload size");
+      auto joints = m.column<double>("joints", frames * kBodyJoints * 3);
+      g.joints.resize(frames);
+      for (std::size_t f = 0; f < frames; ++f)
+        for (int j = 0; j < kBodyJoints; ++j) g.joints[f][j] = vec3_at(joints, f * kBodyJoints + j);
+      g.dno_iterations = m.i32("dno_iterations");
+      g.goal_distance_m = m.f64("goal_distance_m");
+      return g;
+    }
     case MsgType::kEndOfStream: {
       MapView m(o, ctx);
       EndOfStream e{m.str("recording"), m.boolean("end_of_link"), {}};
@@ -576,7 +609,7 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
 }
 
 bool known_type(std::uint16_t t) {
-  return (t >= 1 && t <= 12) || t == 100 || t == 101;
+  return (t >= 1 && t <= 13) || t == 100 || t == 101;
 }
 
 msgpack::object_handle unpack_checked(std::string_view bytes, std::size_t max_bytes, const char* what) {

@@ -16,6 +16,7 @@ const char* to_string(MsgType t) {
     case MsgType::kPrime: return "prime";
     case MsgType::kDiscard: return "discard";
     case MsgType::kSequence: return "sequence";
+    case MsgType::kGenerated: return "generated";
     case MsgType::kEndOfStream: return "end_of_stream";
     case MsgType::kError: return "error";
   }
@@ -38,6 +39,7 @@ MsgType type_of(const Payload& p) {
     MsgType operator()(const Prime&) const { return MsgType::kPrime; }
     MsgType operator()(const Discard&) const { return MsgType::kDiscard; }
     MsgType operator()(const Sequence&) const { return MsgType::kSequence; }
+    MsgType operator()(const GeneratedSequence&) const { return MsgType::kGenerated; }
     MsgType operator()(const EndOfStream&) const { return MsgType::kEndOfStream; }
     MsgType operator()(const ErrorReport&) const { return MsgType::kError; }
   };

@@ -25,6 +25,7 @@ enum class MsgType : std::uint16_t {
   kPrime = 10,
   kDiscard = 11,
   kSequence = 12,
+  kGenerated = 13,
   kEndOfStream = 100,
   kError = 101,
 };
@@ -156,6 +157,19 @@ struct Sequence {
   bool operator==(const Sequence&) const = default;
 };
 
+/// Motion a model generated for a curated sequence (the generator node): frames s..e of the
+/// sequence's canonical frame, as the predictions folder's <id>.npy holds them.
+struct GeneratedSequence {
+  std::string id;         // the Sequence it was generated for
+  std::string dataset, recording;
+  std::string method;     // table row ("P&R w/ L_opt")
+  std::string condition;  // table block: goal-pose, object-location or unspecified
+  std::vector<BodyPose> joints;  // n_frames of the sequence
+  std::int32_t dno_iterations = -1;  // L_opt iterations run (−1: no noise optimisation)
+  double goal_distance_m = 0;        // after L_opt: wrist–object distance or mean goal-pose error
+  bool operator==(const GeneratedSequence&) const = default;
+};
+
 struct EndOfStream {
   std::string recording;
   bool end_of_link = false;  // zmq: the sender has no more streams
@@ -175,7 +189,7 @@ struct ErrorReport {
 
 using Payload = std::variant<StreamInfo, ObjectInfoBatch, PoseBatch, GazeSampleBatch, GazeRayBatch,
                              ObjectStateBatch, BodyBatch, HandBatch, EventBatch, Prime, Discard,
-                             Sequence, EndOfStream, ErrorReport>;
+                             Sequence, GeneratedSequence, EndOfStream, ErrorReport>;
 
 MsgType type_of(const Payload& p);
 

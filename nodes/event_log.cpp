@@ -17,7 +17,7 @@ nlohmann::ordered_json event_json(const Event& e) {
 
 EventLog::EventLog(const Params& p) {
   std::string file = p.str("file", "-");
-  auto kinds = p.has("kinds") ? p.list("kinds") : std::vector<std::string>{"event", "prime", "discard", "sequence", "error"};
+  auto kinds = p.has("kinds") ? p.list("kinds") : std::vector<std::string>{"event", "prime", "discard", "sequence", "generated", "error"};
   kinds_.insert(kinds.begin(), kinds.end());
   p.check_all_used(type());
   if (file == "-") {
@@ -65,6 +65,14 @@ void EventLog::process(const Envelope& in, Emitter& out) {
         const auto* s = in.get<Sequence>();
         j = {{"kind", "sequence"}, {"stream", stream}, {"id", s->id}, {"n_frames", s->n_frames},
              {"prime_frame", s->prime_frame}, {"t_prime", ns_to_s(s->t_prime)}};
+      }
+      break;
+    case MsgType::kGenerated:
+      if (kinds_.count("generated")) {
+        const auto* g = in.get<GeneratedSequence>();
+        j = {{"kind", "generated"}, {"stream", stream},          {"id", g->id},
+             {"method", g->method}, {"condition", g->condition}, {"n_frames", g->joints.size()}};
+        if (g->dno_iterations >= 0) j.update({{"dno_iterations", g->dno_iterations}, {"goal_distance_m", g->goal_distance_m}});
       }
       break;
     case MsgType::kError:

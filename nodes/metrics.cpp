@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fmt/format.h>
 #include <iostream>
 
 #include <spdlog/spdlog.h>
@@ -58,8 +59,33 @@ void MetricsNode::process(const Envelope& in, Emitter& out) {
     recordings_[info.dataset].insert(info.recording);
   } else if (in.type() == MsgType::kSequence) {
     evaluate(*in.get<Sequence>());
+  } else if (in.type() == MsgType::kGenerated) {
+    const auto& g = *in.get<GeneratedSequence>();
+    auto gt = ground_truth_.find(g.id);
+    if (gt == ground_truth_.end()) early_[g.id].push_back(g);  // its sequence has not come yet
+    else score(gt->second, g);
   }
   out.emit(in);
+}
+
+void MetricsNode::score(const eval::GroundTruth& gt, const GeneratedSequence& g) {
+  generated_methods_.insert({g.method, g.condition});
+  std::string problem;
+  if (g.joints.size() != gt.joints.size())
+    problem = fmt::format("{} frames, the sequence has {}", g.joints.size(), gt.joints.size());
+  for (std::size_t f = 0; f < g.joints.size() && problem.empty(); ++f)
+    for (int j = 0; j < kBodyJoints; ++j)
+      if (!g.joints[f][j].allFinite()) {
+        problem = fmt::format("frame {} joint {} is not finite", f, j);
+        break;
+      }
+  if (problem.empty()) {
+    ev_.add(g.method, g.condition, gt, g.joints);
+    return;
+  }
+  spdlog::error("metrics: {}: generated sequence {}: {} (skipped)", g.method, g.id, problem);
+  ev_.skip(g.method, g.condition, gt, "generated sequence " + g.id + ": " + problem);
+  ++generated_skipped_[{g.method, g.condition}];
 }
 
 void MetricsNode::evaluate(const Sequence& s) {
@@ -92,6 +118,12 @@ void MetricsNode::evaluate(const Sequence& s) {
       pitch.push_back(*a);
 
   ev_.add(eval::kGroundTruth, "ground-truth", gt, gt.joints);
+  // Predictions from a generator node in the graph: those that came first, and later ones.
+  if (auto early = early_.find(s.id); early != early_.end()) {
+    for (const auto& g : early->second) score(gt, g);
+    early_.erase(early);
+  }
+  ground_truth_.emplace(s.id, gt);
   if (pred_.empty()) return;
   const fs::path file = fs::path(pred_) / (s.id + ".npy");
   try {
@@ -105,6 +137,9 @@ void MetricsNode::evaluate(const Sequence& s) {
 }
 
 void MetricsNode::finish(Emitter& out) {
+  for (const auto& [id, gs] : early_)
+    spdlog::error("metrics: {} generated motion{} for '{}', which is not a sequence of this run (ignored)", gs.size(),
+                  gs.size() == 1 ? "" : "s", id);
   // The dataset_writer's split, by recording.
   std::map<std::string, std::map<std::string, std::string>> split;
   for (const auto& [d, recs] : recordings_)
@@ -144,9 +179,17 @@ void MetricsNode::finish(Emitter& out) {
   if (!pred_.empty())
     methods.push_back({{"method", method_}, {"condition", condition_}, {"pred", fs::absolute(pred_).lexically_normal().string()},
                        {"skipped", skipped_}});
+  for (const auto& k : generated_methods_) {
+    const auto skipped = generated_skipped_.find(k);
+    methods.push_back({{"method", k.method},
+                       {"condition", k.condition},
+                       {"pred", "generator node"},
+                       {"skipped", skipped == generated_skipped_.end() ? 0 : skipped->second}});
+  }
   meta["methods"] = methods;
-  const eval::Evaluation::MethodKey plot = pred_.empty() ? eval::Evaluation::MethodKey{eval::kGroundTruth, "ground-truth"}
-                                                         : eval::Evaluation::MethodKey{method_, condition_};
+  eval::Evaluation::MethodKey plot{eval::kGroundTruth, "ground-truth"};
+  if (!pred_.empty()) plot = {method_, condition_};
+  else if (!generated_methods_.empty()) plot = *generated_methods_.begin();
   eval::write_report(ev_, out_, meta, plot);
   if (print_) std::cout << ev_.table_markdown() << std::flush;
   spdlog::info("metrics: results written to {}", out_);

@@ -2,8 +2,9 @@
 // metrics — the paper's six metrics on the sequences flowing through a graph (metrics.md).
 //
 // Input:  StreamInfo, Sequence (canonical, from the feature encoder; gaze per frame when the
-//         recording has it); everything is forwarded unchanged, so the node can sit before the
-//         dataset_writer. Shared by all streams.
+//         recording has it), GeneratedSequence (a generator node upstream: each is scored as its
+//         method's row against its sequence); everything is forwarded unchanged, so the node can
+//         sit before the dataset_writer. Shared by all streams.
 // Output: on finish, the folder `out` as `primereach evaluate` writes it (metrics.json,
 //         per_sequence.csv, table.{md,csv,json,tex}, sensitivity.{csv,json,svg}), for the rows
 //         "Ground truth" (each sequence's own motion) and, with `pred`, the method whose
@@ -37,6 +38,7 @@ class MetricsNode : public Node {
 
  private:
   void evaluate(const Sequence& s);
+  void score(const eval::GroundTruth& gt, const GeneratedSequence& g);
 
   std::string out_, pred_, method_, condition_, split_;
   std::optional<double> theta0_deg_;
@@ -48,6 +50,11 @@ class MetricsNode : public Node {
   std::map<std::pair<std::string, std::string>, std::vector<double>> pitch_;  // (dataset, recording) → offsets
   std::map<std::string, std::string> joint_hashes_;                            // id → SHA-256 of its joints
   std::size_t skipped_ = 0, not_canonical_ = 0;
+  // In-stream predictions (a generator node upstream), scored against their sequence.
+  std::map<std::string, eval::GroundTruth> ground_truth_;
+  std::map<std::string, std::vector<GeneratedSequence>> early_;  // arrived before their sequence
+  std::set<eval::Evaluation::MethodKey> generated_methods_;
+  std::map<eval::Evaluation::MethodKey, std::size_t> generated_skipped_;
 };
 
 }  // namespace pr

@@ -1,5 +1,7 @@
 #include "app/model/common.hpp"
 
+#include "model/generation.hpp"
+
 #include <cstdio>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -9,21 +11,7 @@
 
 namespace pr::model_cli {
 
-torch::Device setup_device(const std::string& device, int threads) {
-  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  at::set_num_threads(n);
-  static bool interop_set = false;  // may only be set once, before any inter-op work
-  if (!interop_set) {
-    at::set_num_interop_threads(1);
-    interop_set = true;
-  }
-  if (device == "cpu") return torch::kCPU;
-  if (device == "cuda") {
-    if (!torch::cuda::is_available()) throw std::invalid_argument("--device cuda: this libtorch build has no usable CUDA device");
-    return torch::kCUDA;
-  }
-  throw std::invalid_argument("--device must be cpu or cuda, got '" + device + "'");
-}
+torch::Device setup_device(const std::string& device, int threads) { return model::torch_device(device, threads); }
 
 int run_reporting(const char* what, const std::function<int()>& body) {
   try {

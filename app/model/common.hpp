@@ -19,6 +19,7 @@ class ProgressBar {
  public:
   ProgressBar(std::string what, long total, double interval_s = 10);
   void update(long done, const std::string& detail);
+  void set_total(long total) { total_ = total; }
   void finish(const std::string& detail);
 
  private:

@@ -5,7 +5,9 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "app/cli.hpp"
 #include "app/model/commands.hpp"
+#include "nodes/generator.hpp"
 
 int main(int argc, char** argv) {
   // Keep freed tensor memory in the heap: glibc otherwise maps and unmaps every large tensor, and
@@ -16,6 +18,7 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%^[%l]%$ %v");
   if (const char* lvl = std::getenv("PRIMEREACH_LOG")) spdlog::set_level(spdlog::level::from_str(lvl));
+  pr::register_generator_node();
   CLI::App app{"primereach (model commands)"};
   app.require_subcommand(1);
   int rc = 0;
@@ -25,6 +28,8 @@ int main(int argc, char** argv) {
   pr::model_cli::add_bench_model(*bench, rc);
   pr::model_cli::add_train(app, rc);
   pr::model_cli::add_generate(app, rc);
+  pr::cli::add_run(app, rc);  // graphs with a generator node
+  pr::cli::add_nodes(app, rc);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -173,6 +173,19 @@ Sequence sequence() {
   return s;
 }
 
+GeneratedSequence generated() {
+  GeneratedSequence g;
+  g.id = "hot3d_P0001_0007";
+  g.dataset = "hot3d";
+  g.recording = "P0001_10a27bf7";
+  g.method = "P&R w/ L_opt";
+  g.condition = "object-location";
+  for (int k = 0; k < 3; ++k) g.joints.push_back(body_pose(k));
+  g.dno_iterations = 17;
+  g.goal_distance_m = 0.0625;
+  return g;
+}
+
 EndOfStream end_of_stream() {
   EndOfStream e;
   e.recording = "P0001_10a27bf7";
@@ -196,7 +209,8 @@ std::vector<Payload> canonical_payloads() {
           body_batch(),     hand_batch(),
           event_batch(),    prime(),
           discard(),        sequence(),
-          end_of_stream(),  error_report()};
+          generated(),      end_of_stream(),
+          error_report()};
 }
 
 Header canonical_header(const Payload& p) {
@@ -671,7 +685,7 @@ TEST(CodecHostile, ColumnWithWrongByteSize) {
 
 TEST(CodecHostile, UnknownMessageType) {
   const std::string p = encode_payload(error_report());
-  for (std::uint16_t t : {0, 13, 50, 99, 102, 65535}) {
+  for (std::uint16_t t : {0, 14, 50, 99, 102, 65535}) {
     Header h;
     h.type = t;
     h.stream = 77;

@@ -109,6 +109,57 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
   EXPECT_EQ(rows, n_test);
 }
 
+// `primereach run` hands a graph with a generator node to primereach-model: the curation graph
+// with generator and metrics nodes gives the motion `generate` makes from the curated dataset,
+// and the method's rows.
+TEST(ModelCommands, GeneratorNodeInACurationGraph) {
+  const std::string d = test::temp_dir("model_cmds_graph");
+  const std::string ckpt = d + "/ft.pt";
+  ASSERT_EQ(test::run_binary("train --size tiny --dataset " + dataset() + " --condition object-location --steps 2 --batch 2 --out " +
+                                 ckpt + " --threads 1",
+                             d + "/train.log"),
+            0)
+      << test::read_text(d + "/train.log");
+  std::string paths;
+  for (int s = 1; s <= 4; ++s) paths += " " + test::scenario("eval_rec" + std::to_string(s), 120, 6, s);
+  ASSERT_EQ(test::run_binary("curate --format adt" + paths + " --out " + d + "/ds --print-graph", d + "/line.txt"), 0);
+  std::string line = test::read_text(d + "/line.txt");
+  line = line.substr(line.find("adt_reader"));
+  line = line.substr(0, line.find('\n'));
+  const auto cut = line.find(" ! dataset_writer");
+  ASSERT_NE(cut, std::string::npos) << line;
+  line = line.substr(0, cut) + " ! generator checkpoint=" + ckpt + " split=test sampler=ddim steps=4 batch=4 threads=1 out=" + d +
+         "/pred ! metrics out=" + d + "/eval print=false" + line.substr(cut);
+  ASSERT_EQ(test::run_binary("run \"" + line + "\"", d + "/run.log"), 0) << test::read_text(d + "/run.log");
+
+  const int n_test = test_sequences(d + "/ds");
+  ASSERT_GT(n_test, 0);
+  const json m = read_json(d + "/eval/metrics.json");
+  int rows = 0;
+  for (const auto& r : m["per_sequence"]) rows += r["method"] == "P&R w/o L_opt";
+  EXPECT_EQ(rows, n_test);
+  // The generate command on the dataset the same graph wrote.
+  ASSERT_EQ(test::run_binary("generate --checkpoint " + ckpt + " --dataset " + d + "/ds --out " + d +
+                                 "/cmd --sampler ddim --steps 4 --batch 4 --threads 1",
+                             d + "/gen.log"),
+            0)
+      << test::read_text(d + "/gen.log");
+  int compared = 0;
+  for (const auto& f : fs::directory_iterator(d + "/cmd")) {
+    if (f.path().extension() != ".npy") continue;
+    const NpyArray a = read_npy(f.path().string()), b = read_npy(d + "/pred/" + f.path().filename().string());
+    ASSERT_EQ(a.shape, b.shape);
+    double worst = 0;
+    for (std::size_t i = 0; i < a.data.size(); ++i) worst = std::max(worst, std::abs(a.data[i] - b.data[i]));
+    EXPECT_LT(worst, 1e-3) << f.path();
+    ++compared;
+  }
+  EXPECT_EQ(compared, n_test);
+  // `primereach nodes` lists the generator too.
+  ASSERT_EQ(test::run_binary("nodes", d + "/nodes.txt"), 0);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/nodes.txt"), "generator (node)"));
+}
+
 TEST(ModelCommands, BadInputGetsClearErrors) {
   const std::string d = test::temp_dir("model_cmds_bad");
   test::write_text(d + "/bad.pt", "not a checkpoint");

@@ -110,6 +110,58 @@ TEST(MetricsNode, EvaluatesTheTestSplitWithThetaFromTheTrainingGaze) {
   EXPECT_EQ(m["skipped"][0]["reason"].get<std::string>().find("19 frames") != std::string::npos, true);
 }
 
+// A generator node upstream: its GeneratedSequences are scored as the method's rows, whether they
+// come before or after their sequence; bad ones are skipped with the reason; the split applies.
+TEST(MetricsNode, ScoresGeneratedSequencesFromTheStream) {
+  const std::string d = test::temp_dir("metrics_node_generated");
+  const auto split = split_recordings({"r1", "r2"}, 0, 0.5);
+  const std::string train = split.at("r1") == "train" ? "r1" : "r2", test = train == "r1" ? "r2" : "r1";
+  auto generated = [](const Sequence& s, std::size_t frames) {
+    GeneratedSequence g;
+    g.id = s.id;
+    g.dataset = s.dataset;
+    g.recording = s.recording;
+    g.method = "gen";
+    g.condition = "object-location";
+    g.joints.assign(s.joints.begin() + 1, s.joints.begin() + 1 + static_cast<std::ptrdiff_t>(frames));
+    return g;
+  };
+  Params p;
+  p.set("out", d + "/res");
+  p.set("train_fraction", "0.5");
+  p.set("print", "false");
+  std::vector<std::unique_ptr<Node>> nodes;
+  nodes.push_back(std::make_unique<MetricsNode>(p));
+  const StreamId ts = test == "r1" ? 1 : 2, tr = test == "r1" ? 2 : 1;
+  GeneratedSequence unknown = generated(sequence(test, 0), 20);
+  unknown.id = "nobody";
+  std::vector<Envelope> in = {test::env(info("r1"), 1), test::env(info("r2"), 2),
+                              test::env(generated(sequence(test, 0), 20), ts),  // before its sequence
+                              test::env(sequence(test, 0), ts),
+                              test::env(sequence(test, 1), ts),
+                              test::env(generated(sequence(test, 1), 19), ts),  // a frame short
+                              test::env(sequence(train, 0), tr),
+                              test::env(generated(sequence(train, 0), 20), tr),  // the training split
+                              test::env(unknown, ts),
+                              test::env(EndOfStream{}, 1),
+                              test::env(EndOfStream{}, 2)};
+  const auto out = test::run_nodes(in, std::move(nodes));
+  EXPECT_EQ(test::payloads<GeneratedSequence>(out).size(), 4u);  // forwarded
+
+  const json m = read_json(d + "/res/metrics.json");
+  json row;
+  for (const json& a : m["aggregate"])
+    if (a["method"] == "gen" && a["dataset"] == "d") row = a;
+  ASSERT_FALSE(row.is_null()) << m["aggregate"].dump();
+  EXPECT_EQ(row["n"], 1u);
+  EXPECT_EQ(row["skipped"], 1u);
+  EXPECT_NEAR(row["mpjpe"].get<double>(), 0.0, 1e-12);
+  EXPECT_EQ(row["condition"], "object-location");
+  bool listed = false;
+  for (const json& k : m["methods"]) listed |= k["method"] == "gen" && k["pred"] == "generator node" && k["skipped"] == 1;
+  EXPECT_TRUE(listed) << m["methods"].dump();
+}
+
 TEST(MetricsNode, RejectsBadParameters) {
   Params p;
   p.set("out", "x");
