@@ -17,7 +17,7 @@ struct ModelStageOptions {
   double pretrain_lr = 3e-4, finetune_lr = 3e-4;
   // L_opt: 32 iterations of 4 DDIM steps, a sequence stops once its wrist is within 8 cm (Reach
   // counts 10 cm); batches of 12 sequences of similar length pad less than one batch of all.
-  int dno_iters = 32, dno_steps = 4, generate_batch = 12;
+  int dno_iters = 64, dno_steps = 4, generate_batch = 12;
   double dno_lr = 0.1, dno_stop = 0.08;
   int threads = 0;
   unsigned long seed = 1;

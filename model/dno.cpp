@@ -23,7 +23,7 @@ DnoTargets DnoTargets::select(const torch::Tensor& rows) const {
   return t;
 }
 
-DnoLosses dno_losses(const torch::Tensor& X, const DnoTargets& t, double jerk_weight) {
+DnoLosses dno_losses(const torch::Tensor& X, const DnoTargets& t, double jerk_weight, bool either_wrist) {
   const auto b = X.size(0), n = X.size(1);
   auto lengths = t.lengths.to(X.device());
   auto last = X.index({torch::arange(b, lengths.options()), lengths - 1});  // [B, 22, 3]
@@ -35,7 +35,8 @@ DnoLosses dno_losses(const torch::Tensor& X, const DnoTargets& t, double jerk_we
   } else {
     auto d = t.location - last.index({Slice(), 21});
     l.goal = d.pow(2).sum(-1);
-    l.goal_distance = d.norm(2, -1).detach();
+    if (either_wrist) l.goal = torch::minimum(l.goal, (t.location - last.index({Slice(), 20})).pow(2).sum(-1));
+    l.goal_distance = l.goal.detach().sqrt();
   }
   if (n >= 4) {
     auto v = X.index({Slice(), Slice(1, None)}) - X.index({Slice(), Slice(0, -1)});
@@ -146,7 +147,7 @@ DnoResult optimise_noise(Denoiser model, const Schedule& model_schedule, const C
         }
       }
       auto leaf = x.detach().requires_grad_(true);
-      losses = dno_losses(joints_of(leaf, t), t, o.jerk_weight);
+      losses = dno_losses(joints_of(leaf, t), t, o.jerk_weight, o.either_wrist);
       grad = torch::autograd::grad({losses.total.sum()}, {leaf})[0];
       // Backward step by step, recomputing each step's forward (memory of one step at a time).
       for (int i = 0; i < s.size(); ++i) {
@@ -157,7 +158,7 @@ DnoResult optimise_noise(Denoiser model, const Schedule& model_schedule, const C
     } else {
       auto leaf = za.detach().requires_grad_(true);
       auto xg = ddim_sample(f, s, leaf);
-      losses = dno_losses(joints_of(xg, t), t, o.jerk_weight);
+      losses = dno_losses(joints_of(xg, t), t, o.jerk_weight, o.either_wrist);
       grad = torch::autograd::grad({losses.total.sum()}, {leaf})[0];
       x = xg.detach();
     }
@@ -209,7 +210,7 @@ DnoResult optimise_noise(Denoiser model, const Schedule& model_schedule, const C
     const DnoTargets t = targets.select(rows);
     Guided guided(model, s, cond.select(rows), o.guidance);
     auto x = ddim_sample(guided.fn(), s, z.index_select(0, rows));
-    auto d = dno_losses(joints_of(x, t), t, o.jerk_weight).goal_distance.cpu();
+    auto d = dno_losses(joints_of(x, t), t, o.jerk_weight, o.either_wrist).goal_distance.cpu();
     for (std::size_t a = 0; a < rest.size(); ++a) {
       x_out[rest[a]] = x[static_cast<std::int64_t>(a)];
       r.goal_after[rest[a]] = d[static_cast<std::int64_t>(a)].item<double>();

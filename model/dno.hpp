@@ -22,6 +22,10 @@ struct DnoOptions {
   double guidance = 2.5;        // CFG scale of the sampler
   double decorrelation = 1000;  // weight of the noise decorrelation term
   double jerk_weight = 0.5;     // α
+  /// Location goal: the right wrist (joint 21, as the paper writes L_goal), or whichever wrist
+  /// is nearer the object at the last frame (a deviation: people reach with either hand, and
+  /// Reach Success accepts either wrist).
+  bool either_wrist = false;
   bool checkpoint = true;       // recompute each step in the backward pass instead of keeping its graph
   /// Stop optimising a sample once its goal is met: location — right wrist within this distance
   /// (m) of the object at the last frame; goal pose — mean joint error of the last frame below it.
@@ -43,8 +47,9 @@ struct DnoLosses {
   torch::Tensor init, goal, jerk, total;  // [B]
   torch::Tensor goal_distance;            // [B] metres (wrist-object distance, or last-frame mean joint error)
 };
-/// The per-sample losses of joints X [B, N, 22, 3] (variable lengths).
-DnoLosses dno_losses(const torch::Tensor& joints, const DnoTargets& t, double jerk_weight);
+/// The per-sample losses of joints X [B, N, 22, 3] (variable lengths). `either_wrist`: the
+/// location goal is the nearer wrist's (see DnoOptions).
+DnoLosses dno_losses(const torch::Tensor& joints, const DnoTargets& t, double jerk_weight, bool either_wrist = false);
 
 /// The decorrelation regulariser of noise z [C, n] (one sample's valid frames), DNO's definition.
 torch::Tensor decorrelation(const torch::Tensor& z);

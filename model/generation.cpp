@@ -46,7 +46,8 @@ nlohmann::json GenerateOptions::to_json() const {
     j["dno"] = {{"iterations", dno.iterations},   {"lr", dno.lr},
                 {"warmup", dno.warmup},           {"steps", dno.steps},
                 {"stop_distance_m", dno.stop_distance}, {"decorrelation", dno.decorrelation},
-                {"jerk_weight", dno.jerk_weight}, {"checkpoint_steps", dno.checkpoint}};
+                {"jerk_weight", dno.jerk_weight}, {"checkpoint_steps", dno.checkpoint},
+                {"wrist", dno.either_wrist ? "either" : "right"}};
   return j;
 }
 

@@ -42,6 +42,9 @@ Generator::Generator(const Params& p)
   g.dno.lr = p.real("dno_lr", g.dno.lr);
   g.dno.stop_distance = p.real("dno_stop", g.dno.stop_distance);
   g.dno.jerk_weight = p.real("dno_jerk", g.dno.jerk_weight);
+  const std::string wrist = p.str("dno_wrist", "right");
+  if (wrist != "right" && wrist != "either") throw ConfigError("generator: dno_wrist must be right or either");
+  g.dno.either_wrist = wrist == "either";
   const std::string device = p.str("device", "cpu");
   const int threads = static_cast<int>(p.integer("threads", 0));
   const std::string condition = p.str("condition", "");
@@ -188,6 +191,7 @@ void register_generator_node() {
         {"dno_lr", "0.05"},
         {"dno_stop", "0 — stop a sequence once its goal is this close (m)"},
         {"dno_jerk", "0.5 — weight of the max-jerk term"},
+        {"dno_wrist", "right — location goal: right (joint 21, the paper's) | either (the nearer wrist)"},
         {"sampler", "ddpm — ddpm | ddim, without L_opt"},
         {"steps", "0 — sampling steps (0: 50)"},
         {"guidance", "2.5"},

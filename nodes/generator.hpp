@@ -21,7 +21,7 @@
 //
 // Parameters: checkpoint (required), condition = the model's (L_opt's goal and the table block),
 //   method = from the model and L_opt ("P&R w/ L_opt", ...), dno_iters = 0, dno_steps = 50,
-//   dno_lr = 0.05, dno_stop = 0, dno_jerk = 0.5, sampler = ddpm, steps = 0 (= 50),
+//   dno_lr = 0.05, dno_stop = 0, dno_jerk = 0.5, dno_wrist = right, sampler = ddpm, steps = 0 (= 50),
 //   guidance = 2.5, batch = 1, seed = 1, split = all (all | test), split_seed = 0,
 //   train_fraction = 0.7, out, device = cpu (cpu | cuda), threads = 0 (all cores)
 #include <map>

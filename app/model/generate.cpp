@@ -22,6 +22,7 @@ namespace {
 
 struct GenArgs {
   std::string checkpoint, dataset, out, condition, split = "test", method, sampler = "ddpm", device = "cpu";
+  std::string wrist = "right";
   model::GenerateOptions g;
   int threads = 0;
 };
@@ -37,6 +38,7 @@ int run_generate(GenArgs a) {
     throw std::invalid_argument("noise optimisation needs a goal: give --condition goal-pose or object-location");
   if (a.sampler != "ddpm" && a.sampler != "ddim") throw std::invalid_argument("--sampler must be ddpm or ddim");
   a.g.sampler = a.sampler;
+  a.g.dno.either_wrist = a.wrist == "either";
   const auto items = model::curated_corpus(a.dataset, a.split);
   if (items.empty()) spdlog::warn("generate: no {} sequences with motion in {}", a.split, a.dataset);
   spdlog::info("generate: {} sequences of {} ({} split) with {} (step {}, model condition {}), goal {}, {}{}", items.size(),
@@ -86,7 +88,12 @@ void add_generate(CLI::App& app, int& rc) {
   cmd->add_option("--dno-lr", a->g.dno.lr, "initial learning rate")->capture_default_str();
   cmd->add_option("--dno-stop", a->g.dno.stop_distance, "stop a sequence once its goal is within this many metres (0 = never)")
       ->capture_default_str();
+  cmd->add_option("--dno-decorrelation", a->g.dno.decorrelation, "weight of the noise decorrelation term")
+      ->capture_default_str();
   cmd->add_option("--dno-jerk", a->g.dno.jerk_weight, "weight α of the max-jerk term")->capture_default_str();
+  cmd->add_option("--dno-wrist", a->wrist, "location goal: right (the paper's joint 21) or either (the nearer wrist)")
+      ->check(CLI::IsMember({"right", "either"}))
+      ->capture_default_str();
   cmd->add_option("--dno-checkpoint", a->g.dno.checkpoint, "recompute each step in the backward pass (less memory)")
       ->capture_default_str();
   cmd->add_option("--device", a->device, "cpu or cuda")->capture_default_str();

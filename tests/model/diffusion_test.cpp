@@ -326,6 +326,12 @@ TEST(Dno, JerkAndGoalLossesByHand) {
   EXPECT_NEAR(l.goal.item<double>(), 0.01, 1e-6);
   EXPECT_NEAR(l.jerk.item<double>(), 0.06, 1e-6);
   EXPECT_NEAR(l.total.item<double>(), 0.01 + 0.03, 1e-6);
+  // The nearer-wrist goal: the left wrist (joint 20) 3 cm from the object wins over the right.
+  X[0][5][20][0] = 1.35 + 0.03;
+  const DnoLosses e = dno_losses(X, t, 0.5, true);
+  EXPECT_NEAR(e.goal_distance.item<double>(), 0.03, 1e-6);
+  EXPECT_NEAR(e.goal.item<double>(), 0.0009, 1e-7);
+  EXPECT_NEAR(dno_losses(X, t, 0.5, false).goal_distance.item<double>(), 0.1, 1e-6);  // the paper's right wrist
 }
 
 TEST(Dno, LowersTheGoalLossOnAFixedModel) {
