@@ -29,6 +29,14 @@ void put_column(Packer& pk, std::string_view k, const std::vector<T>& col) {
 }
 
 void put_vec3(std::vector<double>& out, const Vec3& v) { out.insert(out.end(), {v.x(), v.y(), v.z()}); }
+
+// Body frames as one column of frames × 22 × 3 values (Sequence, GeneratedSequence).
+std::vector<double> flat_frames(const std::vector<BodyPose>& frames) {
+  std::vector<double> out;
+  out.reserve(frames.size() * kBodyJoints * 3);
+  for (const auto& f : frames) for (const auto& j : f) put_vec3(out, j);
+  return out;
+}
 void put_quat(std::vector<double>& out, const Quat& q) { out.insert(out.end(), {q.w(), q.x(), q.y(), q.z()}); }
 
 void pack_vec3(Packer& pk, const Vec3& v) { pk.pack_array(3); pk.pack_double(v.x()); pk.pack_double(v.y()); pk.pack_double(v.z()); }
@@ -158,9 +166,7 @@ struct PayloadWriter {
     key(pk, "reason"); pk.pack(d.reason);
   }
   void operator()(const Sequence& s) {
-    std::vector<double> joints;
-    joints.reserve(s.joints.size() * kBodyJoints * 3);
-    for (const auto& f : s.joints) for (const auto& j : f) put_vec3(joints, j);
+    const std::vector<double> joints = flat_frames(s.joints);
     // The feature encoder's fields are written only when present: older encodings stay as they were.
     pk.pack_map((s.canonical ? 16 : 12) + (s.gaze.empty() ? 0 : 1));
     key(pk, "id"); pk.pack(s.id);
@@ -186,9 +192,7 @@ struct PayloadWriter {
     if (!s.gaze.empty()) put_column(pk, "gaze", s.gaze);
   }
   void operator()(const GeneratedSequence& g) {
-    std::vector<double> joints;
-    joints.reserve(g.joints.size() * kBodyJoints * 3);
-    for (const auto& f : g.joints) for (const auto& j : f) put_vec3(joints, j);
+    const std::vector<double> joints = flat_frames(g.joints);
     pk.pack_map(9);
     key(pk, "id"); pk.pack(g.id);
     key(pk, "dataset"); pk.pack(g.dataset);
@@ -378,6 +382,13 @@ Event event_of(const msgpack::object& o, const std::string& ctx) {
 }
 
 Vec3 vec3_at(const std::vector<double>& v, std::size_t i) { return {v[3 * i], v[3 * i + 1], v[3 * i + 2]}; }
+
+std::vector<BodyPose> frames_of(const std::vector<double>& column, std::size_t frames) {
+  std::vector<BodyPose> out(frames);
+  for (std::size_t f = 0; f < frames; ++f)
+    for (int j = 0; j < kBodyJoints; ++j) out[f][j] = vec3_at(column, f * kBodyJoints + j);
+  return out;
+}
 Quat quat_at(const std::vector<double>& v, std::size_t i) { return Quat(v[4 * i], v[4 * i + 1], v[4 * i + 2], v[4 * i + 3]); }
 
 /// Sample count of a batch, bounded by what the payload's bytes could possibly hold.
@@ -547,10 +558,7 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       s.n_frames = m.i32("n_frames");
       std::uint64_t frames = m.u64("n_joint_frames");
       if (frames > bytes / (kBodyJoints * 3 * 8) + 1) fail(ctx + ": joint frame count exceeds the payload size");
-      auto joints = m.column<double>("joints", frames * kBodyJoints * 3);
-      s.joints.resize(frames);
-      for (std::size_t f = 0; f < frames; ++f)
-        for (int j = 0; j < kBodyJoints; ++j) s.joints[f][j] = vec3_at(joints, f * kBodyJoints + j);
+      s.joints = frames_of(m.column<double>("joints", frames * kBodyJoints * 3), frames);
       s.text = m.str("text");
       if (const auto* ct = m.find("canonical_transform")) {
         auto v = doubles(*ct, 7, m.where("canonical_transform"));
@@ -574,10 +582,7 @@ Payload decode_body(MsgType type, const msgpack::object& o, std::size_t bytes) {
       g.condition = m.str("condition");
       const std::uint64_t frames = m.u64("n_frames");
       if (frames > bytes / (kBodyJoints * 3 * 8) + 1) fail(ctx + ": frame count exceeds the payload size");
-      auto joints = m.column<double>("joints", frames * kBodyJoints * 3);
-      g.joints.resize(frames);
-      for (std::size_t f = 0; f < frames; ++f)
-        for (int j = 0; j < kBodyJoints; ++j) g.joints[f][j] = vec3_at(joints, f * kBodyJoints + j);
+      g.joints = frames_of(m.column<double>("joints", frames * kBodyJoints * 3), frames);
       g.dno_iterations = m.i32("dno_iterations");
       g.goal_distance_m = m.f64("goal_distance_m");
       return g;
