@@ -56,6 +56,10 @@ void add_demo(CLI::App& app, int& rc) {
   cmd->add_option("--finetune-steps", o->model.finetune_steps, "fine-tuning steps per condition")->capture_default_str();
   cmd->add_option("--dno-iters", o->model.dno_iters, "L_opt iterations (at most; a sequence stops at its goal)")->capture_default_str();
   cmd->add_option("--dno-steps", o->model.dno_steps, "DDIM steps inside L_opt")->capture_default_str();
+  cmd->add_option("--dno-jerk", o->model.dno_jerk, "weight of L_opt's max-jerk term (the paper: 0.5)")->capture_default_str();
+  cmd->add_option("--dno-wrist", o->model.dno_wrist, "L_opt's location goal: right (the paper) or either")
+      ->check(CLI::IsMember({"right", "either"}))
+      ->capture_default_str();
   cmd->add_option("--seed", o->model.seed, "seed of training and generation")->capture_default_str();
   cmd->callback([o, &rc] {
     auto t0 = std::chrono::steady_clock::now();

@@ -101,7 +101,9 @@ int run_model_stage(const ModelStageOptions& o) {
     if (m.dno) {
       for (const std::string& s : {std::string("--dno-iters"), std::to_string(o.dno_iters), std::string("--dno-steps"),
                                    std::to_string(o.dno_steps), std::string("--dno-stop"), fmt::format("{}", o.dno_stop),
-                                   std::string("--dno-lr"), fmt::format("{}", o.dno_lr)})
+                                   std::string("--dno-lr"), fmt::format("{}", o.dno_lr), std::string("--dno-jerk"),
+                                   fmt::format("{}", o.dno_jerk), std::string("--dno-wrist"), o.dno_wrist,
+                                   std::string("--dno-checkpoint"), std::string(o.dno_checkpoint ? "1" : "0")})
         a.push_back(s);
     }
     run(a);

@@ -10,15 +10,20 @@ struct ModelStageOptions {
   std::vector<std::string> bvh;             // the pretraining corpus (empty: the curated training text)
   std::vector<std::string> train_datasets;  // curated folders whose train split fine-tunes
   std::string eval_dataset;                 // the curated folder whose test split is generated
-  // Sized for about 15 minutes on 2 cores: far shorter schedules than the paper's (600K and 250K
+  // Sized for about 20 minutes on 2 cores: far shorter schedules than the paper's (600K and 250K
   // steps), so the learning rates are higher than its 1e-4 and 5e-5.
-  int pretrain_steps = 500, pretrain_batch = 32, pretrain_frames = 96;
+  int pretrain_steps = 300, pretrain_batch = 32, pretrain_frames = 96;
   int finetune_steps = 250, finetune_batch = 16;
   double pretrain_lr = 3e-4, finetune_lr = 3e-4;
-  // L_opt: 32 iterations of 4 DDIM steps, a sequence stops once its wrist is within 8 cm (Reach
+  // L_opt: 128 iterations of 2 DDIM steps, a sequence stops once its wrist is within 8 cm (Reach
   // counts 10 cm); batches of 12 sequences of similar length pad less than one batch of all.
-  int dno_iters = 64, dno_steps = 4, generate_batch = 12;
-  double dno_lr = 0.1, dno_stop = 0.08;
+  // No max-jerk term and the nearer wrist (README: deviations): the small model's motion has
+  // frame-to-frame spikes whose jerk would take the whole unit-norm gradient. No gradient
+  // checkpointing: the small model's graph fits in memory and the recomputation costs 40 %.
+  int dno_iters = 128, dno_steps = 2, generate_batch = 12;
+  double dno_lr = 0.1, dno_stop = 0.08, dno_jerk = 0;
+  std::string dno_wrist = "either";
+  bool dno_checkpoint = false;
   int threads = 0;
   unsigned long seed = 1;
 };

@@ -78,7 +78,8 @@ nlohmann::json ModelConfig::to_json() const {
   return {{"latent", latent},         {"layers", layers},       {"heads", heads},
           {"ff", ff},                 {"dropout", dropout},     {"text_dim", text_dim},
           {"text_layers", text_layers}, {"text_heads", text_heads}, {"text_ff", text_ff},
-          {"max_text_tokens", max_text_tokens}, {"max_frames", max_frames}, {"condition", condition_name(condition)}};
+          {"max_text_tokens", max_text_tokens}, {"max_frames", max_frames}, {"condition", condition_name(condition)},
+          {"time_to_arrival", time_to_arrival}};
 }
 
 ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
@@ -95,6 +96,7 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
   c.max_text_tokens = j.at("max_text_tokens");
   c.max_frames = j.at("max_frames");
   c.condition = condition_from_name(j.at("condition"));
+  c.time_to_arrival = j.value("time_to_arrival", false);  // absent in checkpoints before it existed
   return c;
 }
 
@@ -316,6 +318,13 @@ DenoiserImpl::DenoiserImpl(const ModelConfig& c, std::int64_t vocab) : config_(c
     cond_proj_->weight.zero_();
     cond_proj_->bias.zero_();
   }
+  if (c.time_to_arrival) {
+    // Zero-initialised like the condition: fine-tuning starts at the pretrained model.
+    arrival_proj_ = register_module("embed_time_to_arrival", torch::nn::Linear(d, d));
+    torch::NoGradGuard no_grad;
+    arrival_proj_->weight.zero_();
+    arrival_proj_->bias.zero_();
+  }
   layers_ = register_module("decoder", torch::nn::ModuleList());
   for (int i = 0; i < c.layers; ++i) layers_->push_back(DecoderLayer(d, c.heads, c.ff, c.dropout));
   output_ = register_module("output_process", torch::nn::Linear(d, kFeatureDim));
@@ -344,7 +353,15 @@ torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tenso
     bias = bias + linear(c.cond.to(e_t.dtype()), cond_proj_);
   }
   auto memory = linear(c.text, text_proj_) + bias.unsqueeze(1);
-  auto h = pos_drop_(linear(x_t, input_) + pe_.index({Slice(0, n)}).unsqueeze(0));
+  auto h = linear(x_t, input_) + pe_.index({Slice(0, n)}).unsqueeze(0);
+  if (arrival_proj_) {
+    // Frames left to each sequence's last valid frame (0 there and on the padding after it).
+    const auto b = x_t.size(0);
+    auto lengths = c.frame_pad.defined() ? (~c.frame_pad).sum(1) : torch::full({b}, n, torch::kInt64);
+    auto left = (lengths.to(x_t.device()).unsqueeze(1) - 1 - torch::arange(n, t.options()).unsqueeze(0)).clamp_min(0);
+    h = h + linear(pe_.index_select(0, left.flatten()).view({b, n, -1}), arrival_proj_);
+  }
+  h = pos_drop_(h);
   for (const auto& layer : *layers_) h = layer->as<DecoderLayer>()->forward(h, c.frame_pad, memory, c.text_pad);
   return linear(h, output_);
 }

@@ -29,6 +29,11 @@ struct ModelConfig {
   int text_dim = 768, text_layers = 2, text_heads = 8, text_ff = 2048, max_text_tokens = 32;
   int max_frames = 5000;  // positional-encoding table length
   Condition condition = Condition::none;
+  // A deviation from MDM (README): frames also get Linear(PE[n−1−i]), the frames left to the
+  // sequence's end (the "time-to-arrival" embedding of Harvey et al. 2020), zero-initialised.
+  // P&R's goal is the last frame; without this, a small model trained for minutes cannot tell
+  // which frame is the last and ends most motions upright instead of reaching.
+  bool time_to_arrival = false;
 
   static ModelConfig reference();  // the paper's size: 26.3 M parameters without the text encoder
   static ModelConfig small();      // a CPU size for tests and the demo
@@ -154,7 +159,7 @@ class DenoiserImpl : public torch::nn::Module {
   ModelConfig config_;
   TextEncoder text_{nullptr};
   torch::nn::Linear input_{nullptr}, time1_{nullptr}, time2_{nullptr}, text_proj_{nullptr}, cond_proj_{nullptr},
-      output_{nullptr};
+      arrival_proj_{nullptr}, output_{nullptr};
   torch::nn::ModuleList layers_;
   torch::nn::Dropout pos_drop_{nullptr};
   torch::Tensor pe_;

@@ -194,11 +194,12 @@ TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer,
 }
 
 TrainingState fine_tuning_state(const TrainingState& pre, Condition condition, const std::vector<std::string>& captions,
-                                double lr, std::uint64_t seed) {
+                                double lr, std::uint64_t seed, bool time_to_arrival) {
   Tokenizer tok = pre.tokenizer;
   const int added = tok.extend(captions);
   ModelConfig c = pre.config;
   c.condition = condition;
+  c.time_to_arrival = time_to_arrival;
   TrainingState s = new_training_state(c, tok, pre.mean, pre.std, lr, pre.device, seed);
   const auto fresh = copy_matching_parameters(*pre.ema, *s.model);
   copy_matching_parameters(*s.model, *s.ema);

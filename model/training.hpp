@@ -64,9 +64,11 @@ struct TrainingState {
 TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer, torch::Tensor mean, torch::Tensor std,
                                  double lr, torch::Device device, std::uint64_t seed = 1);
 /// A fine-tuning state from a (pretrained) checkpoint: the pretrained EMA weights, a condition
-/// projection for `condition` (zero-initialised), the vocabulary extended by `captions`, a new optimiser.
+/// projection for `condition` (zero-initialised), the vocabulary extended by `captions`, a new optimiser;
+/// `time_to_arrival` adds the (zero-initialised) frames-to-the-end embedding (ModelConfig).
 TrainingState fine_tuning_state(const TrainingState& pretrained, Condition condition,
-                                const std::vector<std::string>& captions, double lr, std::uint64_t seed = 1);
+                                const std::vector<std::string>& captions, double lr, std::uint64_t seed = 1,
+                                bool time_to_arrival = false);
 
 /// One optimisation step on a batch drawn from `items` (seeded by options.seed and state.step).
 /// Returns the losses {total, simple, joint}.

@@ -45,6 +45,7 @@ Generator::Generator(const Params& p)
   const std::string wrist = p.str("dno_wrist", "right");
   if (wrist != "right" && wrist != "either") throw ConfigError("generator: dno_wrist must be right or either");
   g.dno.either_wrist = wrist == "either";
+  g.dno.checkpoint = p.flag("dno_checkpoint", g.dno.checkpoint);
   const std::string device = p.str("device", "cpu");
   const int threads = static_cast<int>(p.integer("threads", 0));
   const std::string condition = p.str("condition", "");
@@ -192,6 +193,7 @@ void register_generator_node() {
         {"dno_stop", "0 — stop a sequence once its goal is this close (m)"},
         {"dno_jerk", "0.5 — weight of the max-jerk term"},
         {"dno_wrist", "right — location goal: right (joint 21, the paper's) | either (the nearer wrist)"},
+        {"dno_checkpoint", "true — recompute each DDIM step in the backward pass (false: faster, more memory)"},
         {"sampler", "ddpm — ddpm | ddim, without L_opt"},
         {"steps", "0 — sampling steps (0: 50)"},
         {"guidance", "2.5"},

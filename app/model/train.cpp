@@ -22,7 +22,7 @@ struct TrainArgs {
   std::vector<std::string> bvh, datasets;
   std::optional<int> steps, batch, max_frames, checkpoint_every;
   std::optional<double> lr, ema, p_uncond;
-  std::optional<bool> joint_loss;
+  std::optional<bool> joint_loss, time_to_arrival, renormalise;
   std::uint64_t seed = 1;
   int threads = 0;
 };
@@ -96,11 +96,23 @@ int run_train(const TrainArgs& a) {
     for (const auto& m : items) captions.push_back(m.caption);
     if (!a.init.empty()) {
       const model::TrainingState pre = model::load_checkpoint(a.init, device);
-      state = model::fine_tuning_state(pre, model::condition_from_name(a.condition), captions, o.lr, o.seed);
+      const auto condition = model::condition_from_name(a.condition);
+      state = model::fine_tuning_state(pre, condition, captions, o.lr, o.seed,
+                                       a.time_to_arrival.value_or(condition != model::Condition::none));
       state.info["parent_checkpoint"] = fs::absolute(a.init).string();
+      // The pretraining corpus (BVH) and the curated sequences differ in body size and motion, so
+      // the pretrained statistics put the new data far from N(0, 1); the model trains much faster in
+      // the fine-tuning data's own statistics (README: deviations).
+      if (a.renormalise.value_or(true)) {
+        auto [mean, std] = model::feature_statistics(items);
+        state.mean = mean.to(device);
+        state.std = std.to(device);
+      }
+      state.info["normalisation"] = a.renormalise.value_or(true) ? "fine-tuning data" : "pretrained";
     } else {
       model::ModelConfig cfg = model::ModelConfig::named(a.size);
       cfg.condition = model::condition_from_name(a.condition);
+      cfg.time_to_arrival = a.time_to_arrival.value_or(cfg.condition != model::Condition::none);
       model::Tokenizer tok;
       tok.extend(captions);
       auto [mean, std] = model::feature_statistics(items);
@@ -164,6 +176,10 @@ void add_train(CLI::App& app, int& rc) {
   cmd->add_option("--ema", a->ema, "EMA decay (default 0.9999, warmed up)");
   cmd->add_option("--p-uncond", a->p_uncond, "probability of dropping the text (default 0.2)");
   cmd->add_option("--joint-loss", a->joint_loss, "add L_joint (default: when fine-tuning)");
+  cmd->add_option("--time-to-arrival", a->time_to_arrival,
+                  "fine-tuning: add the frames-to-the-end embedding (default: with a P&R condition; a deviation, README)");
+  cmd->add_option("--renormalise", a->renormalise,
+                  "fine-tuning: normalise with the fine-tuning data's statistics, not the pretrained ones (default true)");
   cmd->add_option("--max-frames", a->max_frames, "frames per motion (default 150 pretraining, 256 fine-tuning)");
   cmd->add_option("--checkpoint-every", a->checkpoint_every, "write the checkpoint every K steps");
   cmd->add_option("--seed", a->seed, "seed of initialisation and every step")->capture_default_str();

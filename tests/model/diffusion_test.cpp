@@ -300,6 +300,48 @@ TEST(Diffusion, FineTuningStartsAtThePretrainedModel) {
   EXPECT_LT((pre.ema->forward(x, t, c) - ft.model->forward(x, t, cf)).abs().max().item<double>(), 1e-6);
 }
 
+// The frames-to-the-end embedding (a deviation, ModelConfig::time_to_arrival): zero-initialised,
+// so fine-tuning still starts at the pretrained model; once learned it changes the output, padding
+// stays ignored, and it is saved with the config (older checkpoints load without it).
+TEST(Diffusion, TimeToArrivalStartsAtZeroIsUsedAndSaved) {
+  const auto items = toy_corpus();
+  TrainingState pre = tiny_state(Condition::none, items);
+  TrainingState ft = fine_tuning_state(pre, Condition::goal_pose, {}, 5e-5, 1, /*time_to_arrival=*/true);
+  ASSERT_TRUE(ft.config.time_to_arrival);
+  torch::NoGradGuard ng;
+  pre.ema->eval();
+  ft.model->eval();
+  Conditioning c = conditioning_for(pre, 2, 9);
+  c.frame_pad.index_put_({1, torch::indexing::Slice(6, torch::indexing::None)}, true);  // lengths 9 and 6
+  Conditioning cf = c;
+  cf.cond = torch::randn({2, 198});
+  auto x = torch::randn({2, 9, kFeatureDim});
+  auto t = torch::tensor({4, 44}, torch::kInt64);
+  EXPECT_LT((pre.ema->forward(x, t, c) - ft.model->forward(x, t, cf)).abs().max().item<double>(), 1e-6);
+
+  const auto before = ft.model->forward(x, t, cf);
+  for (auto& p : ft.model->named_parameters())
+    if (p.key().rfind("embed_time_to_arrival.", 0) == 0) p.value().normal_(0, 0.5);
+  const auto with_end = ft.model->forward(x, t, cf);
+  EXPECT_GT((with_end - before).abs().max().item<double>(), 1e-3);  // the embedding is used
+  // Padding stays ignored: the padded frames' input does not change the valid frames.
+  auto x2 = x.clone();
+  x2.index_put_({1, torch::indexing::Slice(6, torch::indexing::None)}, 5.0);
+  const auto padded = ft.model->forward(x2, t, cf);
+  EXPECT_LT((with_end[1].narrow(0, 0, 6) - padded[1].narrow(0, 0, 6)).abs().max().item<double>(), 1e-5);
+  const std::string path = test::temp_dir("tta") + "/ft.pt";
+  ft.info["stage"] = "test";
+  save_checkpoint(path, ft);
+  TrainingState r = load_checkpoint(path);
+  EXPECT_TRUE(r.config.time_to_arrival);
+  r.model->eval();
+  EXPECT_TRUE(torch::equal(r.model->forward(x, t, cf), with_end));
+  // Checkpoints written before the embedding existed load without it.
+  nlohmann::json old = ft.config.to_json();
+  old.erase("time_to_arrival");
+  EXPECT_FALSE(ModelConfig::from_json(old).time_to_arrival);
+}
+
 TEST(Dno, DecorrelationOfAConstantNoiseCountsEveryLevel) {
   // Length 4: levels of length 4 and 2, each contributes mean(z·roll z)² = 1.
   EXPECT_NEAR(decorrelation(torch::ones({3, 4})).item<double>(), 2.0, 1e-12);

@@ -66,6 +66,9 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
     EXPECT_EQ(s.config.condition, model::Condition::object_location);
     EXPECT_EQ(s.info["stage"], "finetune");
     EXPECT_TRUE(s.info.contains("parent"));
+    // The defaults when fine-tuning with a P&R condition (deviations, README).
+    EXPECT_TRUE(s.config.time_to_arrival);
+    EXPECT_EQ(s.info["normalisation"], "fine-tuning data");
   }
   const std::string plain = d + "/pred-plain", lopt = d + "/pred-lopt";
   ASSERT_EQ(test::run_binary("generate --checkpoint " + ft + " --dataset " + ds + " --out " + plain + " --steps 5 --seed 4 --threads 1",
