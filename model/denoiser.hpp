@@ -31,8 +31,8 @@ struct ModelConfig {
   Condition condition = Condition::none;
   // A deviation from MDM (README): frames also get Linear(PE[n−1−i]), the frames left to the
   // sequence's end (the "time-to-arrival" embedding of Harvey et al. 2020), zero-initialised.
-  // P&R's goal is the last frame; without this, a small model trained for minutes cannot tell
-  // which frame is the last and ends most motions upright instead of reaching.
+  // P&R's goal is at the last frame, which MDM's positions from the start do not mark; the demo's
+  // minutes-trained model ended most motions upright instead of reaching without it.
   bool time_to_arrival = false;
 
   static ModelConfig reference();  // the paper's size: 26.3 M parameters without the text encoder
