@@ -11,6 +11,7 @@ void add_scenario(CLI::App& app, int& rc) {
   auto* cmd = app.add_subcommand("scenario", "generate a recording (ADT format) with known pick/put and prime times");
   auto o = std::make_shared<sim::ScenarioOptions>();
   auto rows = std::make_shared<std::string>("always");
+  auto jitter_mm = std::make_shared<double>(0.0);
   cmd->add_option("--out", o->out_dir, "recording folder to write")->required();
   cmd->add_option("--duration", o->duration_s, "seconds")->capture_default_str();
   cmd->add_option("--objects", o->objects, "number of objects")->capture_default_str();
@@ -24,8 +25,19 @@ void add_scenario(CLI::App& app, int& rc) {
   cmd->add_option("--unprimed", o->unprimed_fraction, "fraction of events never looked at")->capture_default_str();
   cmd->add_option("--near-in", o->near_in_fraction, "fraction primed by a 2-4 cm near miss")->capture_default_str();
   cmd->add_option("--near-out", o->near_out_fraction, "fraction with an 8-12 cm miss only")->capture_default_str();
-  cmd->callback([o, rows, &rc] {
+  cmd->add_option("--hover", o->hover_fraction, "fraction of puts that stop 6 cm above the place before the set-down")
+      ->capture_default_str();
+  cmd->add_option("--regrasp", o->regrasp_fraction,
+                  "fraction of tasks where the hand lets go and regrasps the resting object within a second")
+      ->capture_default_str();
+  cmd->add_option("--early-glance", o->early_glance_fraction,
+                  "fraction of tasks with a glance at the future place before the lift (half of those puts unprimed)")
+      ->capture_default_str();
+  cmd->add_option("--jitter-mm", *jitter_mm, "object-pose tracker noise, millimetres (every row)")->capture_default_str();
+  cmd->add_option("--jitter-deg", o->jitter_deg, "object-pose tracker noise, degrees (every row)")->capture_default_str();
+  cmd->callback([o, rows, jitter_mm, &rc] {
     o->object_rows_always = *rows == "always";
+    o->jitter_m = *jitter_mm * 1e-3;
     try {
       auto s = sim::write_scenario(*o);
       int primed = 0;

@@ -113,7 +113,7 @@ void DatasetWriter::ensure_staging() {
   fs::create_directories(fs::path(staging_) / "gaze");
   spill_ = open_or_throw((fs::path(staging_) / ".index-entries.jsonl").string(), "w+b");
   discarded_csv_ = open_or_throw((fs::path(staging_) / "discarded.csv").string(), "wb");
-  put(discarded_csv_, "dataset,recording,key,action,t_event_s,stage,reason\n", staging_);
+  put(discarded_csv_, "dataset,recording,key,action,t_event_s,stage,reason,window_start_s\n", staging_);
   staged_ = true;
 }
 
@@ -159,6 +159,7 @@ void DatasetWriter::write_sequence(const Sequence& s) {
             {"event_source", s.event.source},
             {"t_event", ns_to_s(s.event.t_event)},
             {"t_prime", ns_to_s(s.t_prime)},
+            {"window_start", s.event.window_start == kNoTime ? json(nullptr) : json(ns_to_s(s.event.window_start))},
             {"prime_kind", s.prime_kind},
             {"prime_frame", s.prime_frame},
             {"first_frame", s.first_frame},
@@ -222,8 +223,9 @@ void DatasetWriter::process(const Envelope& in, Emitter&) {
       ++discarded_[d->reason];
       ++discarded_by_dataset_[r.dataset][d->reason];
       put(discarded_csv_,
-          fmt::format("{},{},{},{},{:.6f},{},{}\n", csv_field(r.dataset), csv_field(r.recording), csv_field(d->event.key),
-                      to_string(d->event.action), ns_to_s(d->event.t_event), csv_field(d->stage), csv_field(d->reason)),
+          fmt::format("{},{},{},{},{:.6f},{},{},{}\n", csv_field(r.dataset), csv_field(r.recording), csv_field(d->event.key),
+                      to_string(d->event.action), ns_to_s(d->event.t_event), csv_field(d->stage), csv_field(d->reason),
+                      d->event.window_start == kNoTime ? "" : fmt::format("{:.6f}", ns_to_s(d->event.window_start))),
           staging_);
       return;
     }

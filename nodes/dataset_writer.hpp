@@ -12,7 +12,8 @@
 //   gaze/<id>.npy      (N,3) float32 unit gaze direction per frame (NaN where none), same frame as
 //                      the joints — only for recordings with gaze
 //   Mean.npy, Std.npy  (263,) float32 over the train split's features (Std group-averaged)
-//   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason
+//   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason,
+//                      window_start_s (the prime window's start, empty before the prime detector)
 //   stats.json         the paper's Table 1 per dataset (mean ± std), also printed
 // Everything is written into `out`.partial-<pid> and renamed into place at the end, so `out` is
 // never half-written; an earlier `out` is replaced only when the new one is complete.

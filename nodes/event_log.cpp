@@ -10,8 +10,11 @@ namespace pr {
 namespace {
 nlohmann::ordered_json event_json(const Event& e) {
   auto v = [](const Vec3& x) { return nlohmann::json::array({x.x(), x.y(), x.z()}); };
-  return {{"t_event", ns_to_s(e.t_event)}, {"action", to_string(e.action)}, {"object", e.object},
-          {"object_uid", e.object_uid}, {"key", e.key}, {"source", e.source}, {"target", v(e.target.center)}};
+  nlohmann::ordered_json j = {{"t_event", ns_to_s(e.t_event)}, {"action", to_string(e.action)}, {"object", e.object},
+                              {"object_uid", e.object_uid}, {"key", e.key}, {"source", e.source},
+                              {"target", v(e.target.center)}};
+  if (e.window_start != kNoTime) j["window_start"] = ns_to_s(e.window_start);
+  return j;
 }
 }  // namespace
 

@@ -14,6 +14,7 @@ InHandDetector::InHandDetector(const Params& p)
       box_distance_(p.str("distance", "center") == "box"),
       search_(s_to_ns(p.real("search_s", 1.0))),
       max_hand_lag_(s_to_ns(p.real("max_hand_lag_s", 30.0))),
+      same_frame_(s_to_ns(p.real("same_frame_s", 0.005))),
       hands_mode_(p.str("hands", "auto")) {
   std::string d = p.str("distance", "center");
   if (d != "center" && d != "box") throw ConfigError("in_hand_detector: distance must be center or box");
@@ -64,43 +65,68 @@ void InHandDetector::add_hands(State& s, HandPoints h) {
   s.hands.push_back(std::move(h));
 }
 
+// How far apart two poses are, in units of what the thresholds allow over span_s (> 1: moved).
+double InHandDetector::offset(const Frame& a, const Frame& b, double span_s) const {
+  const double d = (a.pose.t - b.pose.t).norm() / (speed_threshold_ * span_s);
+  // Rotation angle between the poses: 2·asin(|vec(q_a⁻¹ q_b)|), no acos per frame.
+  const double s = std::min(1.0, (a.pose.q.conjugate() * b.pose.q).vec().norm());
+  return std::max(d, 2 * std::asin(s) / (angular_threshold_ * span_s));
+}
+
+// A start is a pick, a stop a put, when a segment boundary of the matching kind lies within
+// ±search of it and the moving state does not change in between.
+bool InHandDetector::confirmed(const Track& tr, const Candidate& c) const {
+  const auto& marks = c.action == Action::kPick ? tr.onsets : tr.offsets;
+  for (TimeNs b : marks) {
+    if (std::llabs(b - c.t) > search_) continue;
+    const TimeNs lo = std::min(b, c.t), hi = std::max(b, c.t);
+    const bool change_between = std::any_of(tr.changes.begin(), tr.changes.end(),
+                                            [&](TimeNs x) { return x != c.t && x > lo && x < hi; });
+    if (!change_between) return true;
+  }
+  return false;
+}
+
 void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector<Event>& events) {
   const std::size_t end = tr.base + tr.frames.size();
-  // Motion state from the centred 5-frame average of the raw speeds.
+  // Motion state from the centred 5-frame velocity (and rotation) of the poses.
   while (tr.smoothed < end) {
-    std::size_t i = tr.smoothed;
-    if (i + 2 >= end && !at_end) break;
-    double sp = 0, an = 0;
-    int n = 0;
-    for (std::size_t k = (i >= tr.base + 2 ? i - 2 : tr.base); k <= std::min(i + 2, end - 1); ++k) {
-      if (k == tr.base && tr.base == 0) continue;  // the first frame has no speed
-      sp += frame(tr, k).speed;
-      an += frame(tr, k).ang_speed;
-      ++n;
+    const std::size_t i = tr.smoothed;
+    // Frames i−2 .. i+2; at the stream's ends the 5-frame window shifts inward rather than
+    // shrinking, so jitter is always averaged over the same span.
+    std::size_t b = std::max<std::size_t>(i + 2, 4);
+    if (b >= end) {
+      if (!at_end) break;
+      b = end - 1;
     }
-    int moving = n > 0 && (sp / n > speed_threshold_ || an / n > angular_threshold_) ? 1 : 0;
+    const std::size_t a = std::min(i >= 2 ? i - 2 : 0, b >= 4 ? b - 4 : 0);
+    const double span = ns_to_s(frame(tr, b).t - frame(tr, a).t);
+    const int moving = span > 0 && offset(frame(tr, a), frame(tr, b), span) > 1 ? 1 : 0;
     frame(tr, i).moving = moving;
     if (tr.last_state >= 0 && moving != tr.last_state) {
-      // Refine to the raw boundary near the smoothed transition.
-      std::size_t lo = i >= tr.base + 2 ? i - 2 : tr.base;
-      std::size_t hi = std::min(i + 2, end - 1);
+      // Refine to the raw boundary: the frames within the same tolerance of the rest pose, less
+      // a last one whose step is larger than the steps between the rest frames (their noise).
+      auto step = [&](std::size_t k) { return offset(frame(tr, k), frame(tr, k - 1), span); };
       if (moving == 1) {
+        const std::size_t rest = i >= tr.base + 3 ? i - 3 : tr.base;
         std::size_t m = i;
-        for (std::size_t k = std::max(lo, tr.base + 1); k <= hi; ++k)
-          if (frame(tr, k).speed > speed_threshold_ || frame(tr, k).ang_speed > angular_threshold_) { m = k; break; }
-        const Frame& rest = frame(tr, m > tr.base ? m - 1 : m);
-        tr.candidates.push_back({Action::kPick, rest.t, rest.pose});
+        for (std::size_t k = rest; k < b; ++k)
+          if (offset(frame(tr, k + 1), frame(tr, rest), span) > 1) { m = k; break; }
+        double noise = 0;
+        for (std::size_t k = rest + 1; k < m; ++k) noise = std::max(noise, step(k));
+        while (m > rest && step(m) > 2 * noise + 0.01) --m;
+        tr.candidates.push_back({Action::kPick, frame(tr, m).t, frame(tr, m).pose});
       } else {
         // The smoothed state turns stationary up to 3 frames after the object arrives: look back.
-        std::size_t f = i;
-        for (std::size_t k = (i >= tr.base + 4 ? i - 4 : tr.base); k <= hi; ++k) {
-          bool still = true;
-          for (std::size_t j = k + 1; j <= std::min(k + 2, end - 1); ++j)
-            if (frame(tr, j).speed > speed_threshold_ || frame(tr, j).ang_speed > angular_threshold_) still = false;
-          if (still) { f = k; break; }
-        }
+        std::size_t f = b;
+        const std::size_t lo = i >= tr.base + 4 ? i - 4 : tr.base;
+        while (f > lo && offset(frame(tr, f - 1), frame(tr, b), span) <= 1) --f;
+        double noise = 0;
+        for (std::size_t k = f + 2; k <= b; ++k) noise = std::max(noise, step(k));
+        while (f < b && step(f + 1) > 2 * noise + 0.01) ++f;
         tr.candidates.push_back({Action::kPut, frame(tr, f).t, frame(tr, f).pose});
       }
+      tr.changes.push_back(tr.candidates.back().t);
     }
     tr.last_state = moving;
     ++tr.smoothed;
@@ -120,18 +146,19 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
     tr.last_near = n;
     ++tr.neared;
   }
-  // A candidate is decided once proximity is known up to t_e + search (or the stream ended).
-  const TimeNs known_until = tr.neared > tr.base ? frame(tr, tr.neared - 1).t : kNoTime;
-  std::vector<Candidate> keep;
-  for (const auto& c : tr.candidates) {
-    if (!at_end && (known_until == kNoTime || known_until < c.t + search_)) {
-      keep.push_back(c);
+  // A candidate is decided once proximity and motion are known up to t_e + search (or the stream
+  // ended); candidates are decided in time order, so a carry's pick comes before its put.
+  auto time_of = [&](std::size_t next) { return next > tr.base ? frame(tr, next - 1).t : kNoTime; };
+  const TimeNs known_until = std::min(time_of(tr.neared), time_of(tr.smoothed));
+  std::size_t decided = 0;
+  for (; decided < tr.candidates.size(); ++decided) {
+    const Candidate& c = tr.candidates[decided];
+    if (!at_end && (known_until == kNoTime || known_until < c.t + search_)) break;
+    const bool pick = c.action == Action::kPick;
+    if (!confirmed(tr, c)) {
+      (pick ? s.starts_not_picks : s.stops_not_puts)++;
       continue;
     }
-    const auto& marks = c.action == Action::kPick ? tr.onsets : tr.offsets;
-    bool confirmed = std::any_of(marks.begin(), marks.end(),
-                                 [&](TimeNs t) { return std::llabs(t - c.t) <= search_; });
-    if (!confirmed) continue;
     Event e;
     e.t_event = c.t;
     e.action = c.action;
@@ -140,10 +167,16 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
     e.key = fmt::format("{}@{}", tr.info.uid, c.t);
     e.target = target_of(tr, c.pose);
     e.source = "in_hand";
+    if (pick) {
+      tr.lift = c.t;
+    } else {
+      if (tr.lift != kNoTime && tr.lift < c.t) e.window_start = tr.lift;
+      tr.lift = kNoTime;
+    }
     events.push_back(std::move(e));
-    (c.action == Action::kPick ? s.picks : s.puts)++;
+    (pick ? s.picks : s.puts)++;
   }
-  tr.candidates = std::move(keep);
+  tr.candidates.erase(tr.candidates.begin(), tr.candidates.begin() + static_cast<std::ptrdiff_t>(decided));
   // Keep only what pending decisions and the smoother still need.
   TimeNs horizon = known_until == kNoTime ? kNoTime : known_until - 3 * search_;
   while (tr.frames.size() > 8 && horizon != kNoTime && tr.frames.front().t < horizon && tr.base + 4 < tr.smoothed &&
@@ -152,8 +185,8 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
     ++tr.base;
   }
   auto old = [&](TimeNs t) { return horizon != kNoTime && t < horizon - search_; };
-  tr.onsets.erase(std::remove_if(tr.onsets.begin(), tr.onsets.end(), old), tr.onsets.end());
-  tr.offsets.erase(std::remove_if(tr.offsets.begin(), tr.offsets.end(), old), tr.offsets.end());
+  for (auto* marks : {&tr.onsets, &tr.offsets, &tr.changes})
+    marks->erase(std::remove_if(marks->begin(), marks->end(), old), marks->end());
 }
 
 void InHandDetector::advance(StreamId sid, State& s, bool at_end, Emitter& out) {
@@ -207,17 +240,15 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
           if (info != s.infos.end()) tr.info = info->second;
           else tr.info = ObjectInfo{o.uid, std::to_string(o.uid), "", true, false, Vec3::Zero(), Vec3::Zero()};
         }
-        Frame f{o.t, o.world_T_object};
         if (!tr.frames.empty()) {
-          const Frame& prev = tr.frames.back();
-          if (o.t <= prev.t) continue;
-          double dt = ns_to_s(o.t - prev.t);
-          f.speed = (f.pose.t - prev.pose.t).norm() / dt;
-          // Rotation angle between the poses: 2·asin(|vec(q_prev⁻¹ q)|), no acos per frame.
-          const double s = (prev.pose.q.conjugate() * f.pose.q).vec().norm();
-          f.ang_speed = (s < 1e-12 ? 0.0 : 2 * std::asin(std::min(1.0, s))) / dt;
+          const TimeNs prev = tr.frames.back().t;
+          if (o.t <= prev) continue;
+          if (o.t - prev < same_frame_) {  // a second timestamp of the same frame
+            ++s.same_frame_rows;
+            continue;
+          }
         }
-        tr.frames.push_back(f);
+        tr.frames.push_back({o.t, o.world_T_object});
         if (tr.frames.size() > s.max_frames_held) s.max_frames_held = tr.frames.size();
         s.object_watermark = std::max(s.object_watermark == kNoTime ? o.t : s.object_watermark, o.t);
       }
@@ -255,7 +286,10 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
         counters = {{"picks", s.picks},
                     {"puts", s.puts},
                     {"objects", static_cast<std::int64_t>(s.tracks.size())},
-                    {"max_frames_held", static_cast<std::int64_t>(s.max_frames_held)}};
+                    {"max_frames_held", static_cast<std::int64_t>(s.max_frames_held)},
+                    {"starts_not_picks", s.starts_not_picks},
+                    {"stops_not_puts", s.stops_not_puts},
+                    {"same_frame_rows", s.same_frame_rows}};
         streams_.erase(it);
       }
       forward_end_of_stream(in, out, type(), counters);

@@ -19,14 +19,17 @@ void PrimeDetector::discard(StreamId sid, State& s, const Event& e, const char* 
   out.emit(sid, e.t_event, Discard{e, type(), reason});
 }
 
-void PrimeDetector::answer(StreamId sid, State& s, const Event& e, Emitter& out) {
+void PrimeDetector::answer(StreamId sid, State& s, const Event& event, Emitter& out) {
+  // The window searched travels on with the answer (index.json's window_start).
+  Event e = event;
+  e.window_start = e.window_start != kNoTime ? std::max(e.window_start, e.t_event - window_) : e.t_event - window_;
+  const TimeNs start = e.window_start;
   if (use_annotated_ && e.annotated_unprimed) return discard(sid, s, e, "not primed (annotation)", out);
   if (use_annotated_ && e.annotated_prime != kNoTime) {
     ++s.primed;
     out.emit(sid, e.t_event, Prime{e, e.annotated_prime, "annotated", 0.0});
     return;
   }
-  const TimeNs start = e.window_start != kNoTime ? std::max(e.window_start, e.t_event - window_) : e.t_event - window_;
   if (s.pruned_before != kNoTime && start < s.pruned_before)
     return discard(sid, s, e, "window no longer in history", out);
   bool any = false;

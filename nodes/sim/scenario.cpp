@@ -45,6 +45,33 @@ double wrap(double a) {
   while (a < -kPi) a += 2 * kPi;
   return a;
 }
+// Object rows are written on the trajectory's frames, 700 ns after them (as ADT writes them).
+TimeNs object_row_time(double hz, std::int64_t frame) {
+  return kBase + static_cast<TimeNs>(std::llround(frame * 1e6 / hz)) * 1000 + 700;
+}
+
+// Tracker noise for one written row: a pure function of (seed, object, frame), so the ground truth
+// can recompute the pose a detector reads. Offset uniform in a ball of radius jitter_m; rotation
+// about a random axis by up to jitter_deg.
+Pose add_jitter(const Pose& p, const ScenarioOptions& o, int object, std::int64_t frame) {
+  if (o.jitter_m <= 0 && o.jitter_deg <= 0) return p;
+  std::uint64_t state = o.seed * 0x9E3779B97F4A7C15ull ^ (static_cast<std::uint64_t>(object) << 40) ^
+                        static_cast<std::uint64_t>(frame);
+  auto next = [&] {  // splitmix64
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return static_cast<double>((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+  };
+  Vec3 d;
+  do d = Vec3(2 * next() - 1, 2 * next() - 1, 2 * next() - 1);
+  while (d.squaredNorm() > 1);
+  Vec3 axis(2 * next() - 1, 2 * next() - 1, 2 * next() - 1);
+  if (axis.norm() < 1e-6) axis = Vec3::UnitY();
+  const double angle = next() * o.jitter_deg * 3.14159265358979323846 / 180;
+  return {p.t + d * o.jitter_m, (p.q * Quat(Eigen::AngleAxisd(angle, axis.normalized()))).normalized()};
+}
+
 Eigen::Matrix3d rot_y(double a) { return Eigen::AngleAxisd(a, Vec3::UnitY()).toRotationMatrix(); }
 Eigen::Matrix3d rot_x(double a) { return Eigen::AngleAxisd(a, Vec3::UnitX()).toRotationMatrix(); }
 double yaw_of(const Vec3& d) { return std::atan2(d.x(), d.z()); }
@@ -116,6 +143,16 @@ struct Task {
   double lean1, lean2;
   double dist_before;  // distance walked before this task (walk phase)
   TimeNs te_pick = 0, te_put = 0;
+  // Situations (ScenarioOptions): a hover stop at Th, held until Th_end, before the 0.3 s set-down;
+  // a regrasp (the wrist leaves and returns) over [regrasp_t0, regrasp_t0 + regrasp_len); the
+  // release after the set-down at release_at; a glance at the future place over [glance_t0, glance_t1).
+  bool hover = false;
+  double Th = 0, Th_end = 0;
+  int regrasp_at = -1;  // -1 none, 0 before the lift, 1 after the set-down
+  double regrasp_t0 = 0, regrasp_len = 0;
+  double release_at = 0;
+  bool glance = false;
+  double glance_t0 = 0, glance_t1 = 0;
 };
 
 struct Fixation {
@@ -169,6 +206,10 @@ class Scene {
   Pose cpf(double t) const;
   // Object pose at time t; `moving` is set when the object is not at rest.
   Pose object_pose(int k, double t, bool* moving = nullptr) const;
+  // The pose written in the object row of trajectory frame `frame` (tracker noise included).
+  Pose written_object_pose(int k, std::int64_t frame, bool* moving = nullptr) const {
+    return add_jitter(object_pose(k, (object_row_time(opt_.traj_hz, frame) - kBase) * 1e-9, moving), opt_, k, frame);
+  }
   // The active fixation at time t, and the one before it.
   const Fixation& fixation(double t) const;
   const Fixation& previous_fixation(double t) const;
@@ -253,8 +294,22 @@ void Scene::build() {
     for (std::size_t s = 0; s < spots_.size(); ++s)
       if (occupant[s] < 0) empty.push_back(static_cast<int>(s));
     k.from_spot = spot_of[k.object];
+    if (opt_.early_glance_fraction > 0 && uniform(0, 1) < opt_.early_glance_fraction) {
+      // A glance needs a place the eyes reach without turning away from the object: within 60°.
+      const Spot& from = spots_[k.from_spot];
+      std::vector<int> seen;
+      for (int sp : empty) {
+        const Vec3 d = spots_[sp].p - from.stand;
+        if (std::abs(wrap(yaw_of(d) - from.face_yaw)) < kPi / 3) seen.push_back(sp);
+      }
+      if (!seen.empty()) {
+        k.glance = true;
+        empty = seen;
+      }
+    }
     k.to_spot = empty[rng_() % empty.size()];
     k.side = static_cast<int>(rng_() % 2);
+    k.hover = opt_.hover_fraction > 0 && uniform(0, 1) < opt_.hover_fraction;
     k.stand0 = stand;
     k.yaw0 = yaw;
     k.dist_before = walked;
@@ -272,13 +327,33 @@ void Scene::build() {
     k.yaw_face1 = a.face_yaw;
     k.T3 = k.T2 + 0.7;   // reach
     k.T4 = k.T3 + 0.3;   // hold, then the object starts to move
+    if (opt_.regrasp_fraction > 0 && uniform(0, 1) < opt_.regrasp_fraction) {
+      // Let go and take it again: the wrist leaves the object's 15 cm for under a second.
+      k.regrasp_at = uniform(0, 1) < 0.5 ? 0 : 1;
+      k.regrasp_len = uniform(0.6, 0.9);
+      if (k.regrasp_at == 0) {
+        k.regrasp_t0 = k.T3 + 0.15;
+        k.T4 = k.regrasp_t0 + k.regrasp_len + 0.15;
+      }
+    }
     k.T5 = k.T4 + 0.8;   // lift, then walk
     const double d2 = (s2 - s1).norm();
     k.T6 = k.T5 + std::max(0.8, d2 / 1.0);
     k.yaw_walk2 = d2 > 0.05 ? yaw_of(s2 - s1) : a.face_yaw;
     k.yaw_face2 = b.face_yaw;
     k.T7 = k.T6 + 0.7;   // lower; the object stops at T7
-    k.Tend = k.T7 + 1.0; // release and retract
+    if (k.hover) {
+      // Decelerate to a stop 6 cm above the place, stay a moment, set it down in 0.3 s.
+      k.Th = k.T6 + 0.6;
+      k.Th_end = k.Th + uniform(0.0, 0.15);
+      k.T7 = k.Th_end + 0.3;
+    }
+    k.release_at = k.T7 + 0.3;
+    if (k.regrasp_at == 1) {
+      k.regrasp_t0 = k.T7 + 0.2;
+      k.release_at = k.regrasp_t0 + k.regrasp_len + 0.2;
+    }
+    k.Tend = k.release_at + 0.7;  // release and retract
     if (k.Tend > opt_.duration_s - 1.0) break;
     k.P0 = pose_now[k.object];
     const double final_yaw = uniform(-kPi, kPi);
@@ -351,8 +426,21 @@ void Scene::build() {
       e.object = o.name;
       e.action = which == 0 ? Action::kPick : Action::kPut;
       e.t_event = which == 0 ? k.te_pick : k.te_put;
-      e.target = world_box(o, which == 0 ? k.P0 : k.P1);
+      // The target is the box at the pose written at t_e, tracker noise included, as a detector sees it.
+      if (opt_.jitter_m > 0 || opt_.jitter_deg > 0) {
+        const auto frame = static_cast<std::int64_t>(which == 0 ? std::floor(k.T4 * opt_.traj_hz + 1e-9)
+                                                                : std::ceil(k.T7 * opt_.traj_hz - 1e-9));
+        e.target = world_box(o, written_object_pose(k.object, frame));
+      } else {
+        e.target = world_box(o, which == 0 ? k.P0 : k.P1);
+      }
+      const TimeNs window_ns = s_to_ns(opt_.window_s);
+      e.window_start = which == 0 ? e.t_event - window_ns : std::max(e.t_event - window_ns, k.te_pick);
+      e.t_lift = which == 0 ? 0 : k.te_pick;
+      e.hover = which == 1 && k.hover;
+      e.regrasp = k.regrasp_at == which;
       e.gaze_case = pick_case();
+      if (which == 1 && k.glance && uniform(0, 1) < 0.5) e.gaze_case = "unprimed";  // the glance is all it gets
       const double te = ns_to_s(e.t_event - kBase);
       const double earliest = std::max(busy_until + 0.3, which == 0 ? k.T0 + 0.2 : ns_to_s(k.te_pick - kBase) + 0.4);
       const double latest = te - (which == 0 ? 1.0 : 0.8);
@@ -398,6 +486,32 @@ void Scene::build() {
     }
   }
   std::stable_sort(fix_.begin(), fix_.end(), [](const Fixation& a, const Fixation& b) { return a.t0 < b.t0; });
+  // Glances at the future place during the reach: after the pick's own fixation has begun, over
+  // before the lift; then the gaze returns to where it was.
+  auto by_start = [](const Fixation& a, const Fixation& b) { return a.t0 < b.t0; };
+  for (std::size_t ti = 0; ti < tasks_.size(); ++ti) {
+    Task& k = tasks_[ti];
+    if (!k.glance) continue;
+    const double dur = uniform(0.3, 0.45);
+    const double from = std::max(k.T2 + 0.1, ns_to_s(events_[2 * ti].t_prime_planned - kBase) + 0.3);
+    const double to = k.T4 - 0.1 - dur;
+    if (to < from) {
+      k.glance = false;
+      continue;
+    }
+    k.glance_t0 = uniform(from, to);
+    k.glance_t1 = k.glance_t0 + dur;
+    Fixation resume = fixation(k.glance_t1);
+    resume.t0 = k.glance_t1;
+    fix_.erase(std::remove_if(fix_.begin(), fix_.end(),
+                              [&](const Fixation& f) { return f.t0 >= k.glance_t0 && f.t0 < k.glance_t1; }),
+               fix_.end());
+    const int put = static_cast<int>(2 * ti + 1);
+    fix_.push_back({k.glance_t0, Fixation::kBoxCentre, events_[put].target.center, put});
+    fix_.push_back(resume);
+    std::stable_sort(fix_.begin(), fix_.end(), by_start);
+    events_[put].t_glance = kBase + s_to_ns(k.glance_t0);
+  }
 }
 
 int Scene::task_at(double t) const {
@@ -469,8 +583,8 @@ double Scene::lean_at(int ti, double t) const {
   if (t < k.T5) return k.lean1 * (1 - smoothstep((t - k.T4) / (k.T5 - k.T4)));
   if (t < k.T6) return 0;
   if (t < k.T7) return k.lean2 * smoothstep((t - k.T6) / (k.T7 - k.T6));
-  if (t < k.T7 + 0.3) return k.lean2;
-  return k.lean2 * (1 - smoothstep((t - k.T7 - 0.3) / (k.Tend - k.T7 - 0.3)));
+  if (t < k.release_at) return k.lean2;
+  return k.lean2 * (1 - smoothstep((t - k.release_at) / (k.Tend - k.release_at)));
 }
 
 // Where the carried object's base is while walking: in front of the body, on the hand's side.
@@ -507,8 +621,19 @@ Pose Scene::object_pose(int idx, double t, bool* moving) const {
       return {k.P0.t + (to - k.P0.t) * s, k.P0.q.slerp(s, q_carry)};
     }
     if (t < k.T6) return {carry_base(k, t), q_carry};
-    const double s = ease_in((t - k.T6) / (k.T7 - k.T6));  // lower: abrupt stop
     const Vec3 from = carry_base(k, k.T6);
+    if (k.hover) {
+      // Smoothly to a full stop 6 cm above the place (zero speed at Th), a moment there, then down.
+      const Vec3 above = k.P1.t + Vec3(0, 0.06, 0);
+      if (t < k.Th) {
+        const double s = smoothstep((t - k.T6) / (k.Th - k.T6));
+        return {from + (above - from) * s, q_carry.slerp(s, k.P1.q)};
+      }
+      if (t < k.Th_end) return {above, k.P1.q};
+      const double s = ease_in((t - k.Th_end) / (k.T7 - k.Th_end));  // set down: abrupt stop
+      return {above + (k.P1.t - above) * s, k.P1.q};
+    }
+    const double s = ease_in((t - k.T6) / (k.T7 - k.T6));  // lower: abrupt stop
     return {from + (k.P1.t - from) * s, q_carry.slerp(s, k.P1.q)};
   }
   return rest;
@@ -572,8 +697,14 @@ BodyPose Scene::body(double t) const {
       if (t >= k.T2 && t < k.T3) wrist = wrist + (grasp0 - wrist) * min_jerk((t - k.T2) / (k.T3 - k.T2));
       else if (t >= k.T3 && t < k.T4) wrist = grasp0;
       else if (t >= k.T4 && t < k.T7) wrist = object_pose(k.object, t).t + grip;
-      else if (t >= k.T7 && t < k.T7 + 0.3) wrist = grasp1;
-      else if (t >= k.T7 + 0.3) wrist = grasp1 + (wrist - grasp1) * min_jerk((t - k.T7 - 0.3) / (k.Tend - k.T7 - 0.3));
+      else if (t >= k.T7 && t < k.release_at) wrist = grasp1;
+      else if (t >= k.release_at) wrist = grasp1 + (wrist - grasp1) * min_jerk((t - k.release_at) / (k.Tend - k.release_at));
+      if (k.regrasp_at >= 0 && t >= k.regrasp_t0 && t < k.regrasp_t0 + k.regrasp_len) {
+        // Let go: up and back toward the body by 15 cm, and take it again.
+        const Vec3 back = Vec3(p.x(), 0, p.z()) - (k.regrasp_at == 0 ? grasp0 : grasp1);
+        const Vec3 away = (Vec3(0, 1, 0) + 0.5 * Vec3(back.x(), 0, back.z()).normalized()).normalized();
+        wrist += away * (0.15 * 0.5 * (1 - std::cos(2 * kPi * (t - k.regrasp_t0) / k.regrasp_len)));
+      }
     }
     // Two-bone arm: elbow from the shoulder-wrist distance, bending down and out.
     const Vec3 s = w[sh];
@@ -744,7 +875,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     const double to = (ts - kBase) * 1e-9;
     for (std::size_t i = 0; i < scene.objects().size(); ++i) {
       bool moving = false;
-      const Pose p = scene.object_pose(static_cast<int>(i), to, &moving);
+      const Pose p = add_jitter(scene.object_pose(static_cast<int>(i), to, &moving), opt, static_cast<int>(i), k);
       // "motion" mode: rows while moving and one on each side of a rest (the reader interpolates).
       bool next_moving = false;
       scene.object_pose(static_cast<int>(i), to + 1.0 / opt.traj_hz, &next_moving);
@@ -831,9 +962,14 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
       bool front = false;
       const bool hit = gt_hit(o, d, ev.target.min, ev.target.max);
       const double gap = hit ? 0.0 : gt_gap(o, d, ev.target.min, ev.target.max, &front);
+      const bool meets = hit || (gap <= opt.near_miss_m && front);
+      if (tg < ev.window_start) {  // a put's place seen before the object was lifted: not counted
+        ev.primed_before_lift |= meets;
+        continue;
+      }
       if (!hit && front) min_gap[e] = std::min(min_gap[e], gap);
       if (hit) min_gap[e] = 0;
-      if (!primed[e] && (hit || (gap <= opt.near_miss_m && front))) {
+      if (!primed[e] && meets) {
         primed[e] = true;
         ev.primed = true;
         ev.t_prime = tg;
@@ -895,7 +1031,9 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     evs.push_back({{"object_uid", e.object_uid}, {"object", e.object}, {"action", to_string(e.action)},
                    {"t_event_ns", e.t_event}, {"gaze_case", e.gaze_case}, {"planned_gap_m", e.planned_gap_m},
                    {"primed", e.primed}, {"t_prime_ns", e.t_prime}, {"t_prime_planned_ns", e.t_prime_planned},
-                   {"hit", e.hit}, {"min_gap_m", e.min_gap_m},
+                   {"hit", e.hit}, {"min_gap_m", e.min_gap_m}, {"window_start_ns", e.window_start},
+                   {"t_lift_ns", e.t_lift}, {"hover", e.hover}, {"regrasp", e.regrasp}, {"t_glance_ns", e.t_glance},
+                   {"primed_before_lift", e.primed_before_lift},
                    {"target_min", {e.target.min.x(), e.target.min.y(), e.target.min.z()}},
                    {"target_max", {e.target.max.x(), e.target.max.y(), e.target.max.z()}}});
   }
@@ -903,8 +1041,12 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
              {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
               {"objects", opt.objects}, {"traj_hz", opt.traj_hz}, {"gaze_hz", opt.gaze_hz}, {"body_hz", opt.body_hz},
               {"window_s", opt.window_s}, {"near_miss_m", opt.near_miss_m},
-              {"definition", "t_prime = first written gaze sample in [t_event - window, t_event] whose ray hits the "
-                             "target box or passes within near_miss_m of it (object in front)"},
+              {"hover_fraction", opt.hover_fraction}, {"regrasp_fraction", opt.regrasp_fraction},
+              {"early_glance_fraction", opt.early_glance_fraction}, {"jitter_m", opt.jitter_m},
+              {"jitter_deg", opt.jitter_deg},
+              {"definition", "t_prime = first written gaze sample in [window_start, t_event] whose ray hits the "
+                             "target box or passes within near_miss_m of it (object in front); window_start = "
+                             "t_event - window, for puts max(that, t_lift), t_lift = the pick's t_event"},
               {"events", evs}});
   std::error_code ec;
   fs::remove_all(final_dir, ec);
@@ -931,6 +1073,12 @@ std::vector<TruthEvent> read_ground_truth(const std::string& recording_dir) {
     t.t_prime_planned = e.at("t_prime_planned_ns").get<TimeNs>();
     t.hit = e.at("hit").get<bool>();
     t.min_gap_m = e.at("min_gap_m").get<double>();
+    t.window_start = e.value("window_start_ns", t.t_event - s_to_ns(j.value("window_s", 10.0)));
+    t.t_lift = e.value("t_lift_ns", TimeNs{0});
+    t.hover = e.value("hover", false);
+    t.regrasp = e.value("regrasp", false);
+    t.t_glance = e.value("t_glance_ns", TimeNs{0});
+    t.primed_before_lift = e.value("primed_before_lift", false);
     auto lo = e.at("target_min"), hi = e.at("target_max");
     t.target = Target::box(Vec3(lo[0], lo[1], lo[2]), Vec3(hi[0], hi[1], hi[2]));
     out.push_back(t);

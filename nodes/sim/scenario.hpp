@@ -10,6 +10,19 @@
 // box at 2-4 cm), "near_out" (8-12 cm) or "unprimed" (looks elsewhere — at the ceiling — for the
 // whole window). Time is generated as a pure function of t, so recordings of any length stream
 // to disk in constant memory.
+//
+// Situations that real recordings have and that trip naive in-hand detection, each off by default
+// (a fraction of the tasks, or an amplitude):
+//   hover        the carried object decelerates to a full stop ~6 cm above its place, rests there
+//                0-0.15 s while still held, then is lowered onto the place in 0.3 s (one put);
+//   regrasp      the hand lets go of the resting object and takes it again within a second,
+//                without moving it: before the lift, or after the placement;
+//   early glance the eyes glance at the future place during the reach, before the object is lifted
+//                (half of these puts are then never looked at again: "unprimed" puts whose only
+//                intersecting gaze lies before the lift, which curation.md §4 does not count);
+//   jitter       tracker noise on every written object pose: a uniform offset of up to jitter_m and
+//                a rotation of up to jitter_deg, drawn afresh each row.
+// A put's prime window is [max(t_e − window, lift), t_e], lift = its pick's t_e (curation.md §4).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -27,6 +40,8 @@ struct ScenarioOptions {
   double unprimed_fraction = 0.15, near_in_fraction = 0.15, near_out_fraction = 0.10;
   bool object_rows_always = true;  // ADT writes every dynamic object every frame; else only while moving
   double window_s = 10, near_miss_m = 0.05;  // the ground truth's prime definition
+  double hover_fraction = 0, regrasp_fraction = 0, early_glance_fraction = 0;
+  double jitter_m = 0, jitter_deg = 0;
 };
 
 struct TruthEvent {
@@ -41,7 +56,13 @@ struct TruthEvent {
   TimeNs t_prime_planned = 0;    // when the planned fixation starts
   double min_gap_m = 0;          // smallest near-miss gap in the window (0 if hit)
   bool hit = false;              // primed by a hit (else near miss)
-  Target target;                 // world AABB (ADT scene frame, Y-up)
+  Target target;                 // world AABB (ADT scene frame, Y-up), of the pose written at t_event
+  TimeNs window_start = 0;       // gaze before this cannot prime: t_e − window, for puts max(that, lift)
+  TimeNs t_lift = 0;             // puts: the t_e of the pick that lifted the object (0 for picks)
+  bool hover = false;            // puts: set down after a stop in the air
+  bool regrasp = false;          // the hand let go and regrasped at this event's place
+  TimeNs t_glance = 0;           // puts: start of a glance at the place before the lift (0: none)
+  bool primed_before_lift = false;  // puts: gaze met the place in [t_e − window, lift) (not counted)
 };
 
 struct ScenarioSummary {
