@@ -110,10 +110,11 @@ Registry::Registry() {
             "PoseBatch, GazeSampleBatch, HandBatch(device)", "GazeRayBatch, HandBatch(world), the rest",
             {{"max_gap_s", "0.5"}, {"max_pending_s", "5"}, {"pose_history_s", "2"}}},
            factory<GazeProjector>());
-  add_node({"in_hand_detector", "", "pick/put events from objects and hands (HOT3D/ADT rule)",
+  add_node({"in_hand_detector", "", "pick/put events from objects and hands (HOT3D/ADT rule): one pick and one put per carry",
             "ObjectInfoBatch, ObjectStateBatch, BodyBatch or HandBatch(world)", "EventBatch, the rest",
             {{"hand_threshold_m", "0.15"}, {"distance", "center"}, {"speed_threshold", "0.05"},
-             {"angular_threshold", "0.3"}, {"search_s", "1"}, {"hands", "auto"}}},
+             {"angular_threshold", "0.3"}, {"search_s", "1"}, {"hands", "auto"}, {"same_frame_s", "0.005"},
+             {"max_hand_lag_s", "30"}}},
            factory<InHandDetector>());
   add_node({"reach_detector", "", "pick events where a wrist comes to rest after a reach (mocap without objects)",
             "BodyBatch", "EventBatch, the rest",

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <fmt/format.h>
@@ -96,6 +97,98 @@ TEST(CurationGraph, FindsEveryGroundTruthEventWithItsPrimeTime) {
     EXPECT_GE(as_planned[c], 3) << c;
     EXPECT_GE(as_planned[c], 0.9 * cases[c]) << c;
   }
+}
+
+// Every event a curated folder reports: kept (index.json) or dropped (discarded.csv).
+struct Reported {
+  std::uint64_t uid = 0;
+  std::string action, reason;
+  double t_event = 0, t_prime = 0, window_start = std::nan("");
+  bool kept = false;
+};
+
+std::vector<Reported> reported_events(const std::string& out) {
+  std::vector<Reported> all;
+  const json index = index_of(out);
+  for (const auto& s : index["sequences"])
+    all.push_back({s["object_uid"].get<std::uint64_t>(), s["action"].get<std::string>(), "",
+                   s["t_event"].get<double>(), s["t_prime"].get<double>(), s["window_start"].get<double>(), true});
+  std::istringstream csv(test::read_text(out + "/discarded.csv"));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "dataset,recording,key,action,t_event_s,stage,reason,window_start_s");
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    Reported r;
+    r.uid = std::stoull(f.at(2).substr(0, f[2].find('@')));
+    r.action = f.at(3);
+    r.t_event = std::stod(f.at(4));
+    r.reason = f.at(6);
+    if (f.size() > 7) r.window_start = std::stod(f[7]);
+    all.push_back(r);
+  }
+  return all;
+}
+
+TEST(CurationGraph, OnePickAndOnePutPerCarryThroughHoversRegraspsGlancesAndJitter) {
+  // Generated recordings with what trips naive in-hand detection: set-downs after a stop 6 cm in
+  // the air, regrasps of the resting object, glances at the future place before the lift, and
+  // 2 mm / 0.2° of pose jitter on every object row. Every ground-truth event is reported exactly
+  // once, with its prime time; nothing else is.
+  std::map<std::string, int> seen;
+  const double frame = 1.0 / 30, gaze_period = 1.0 / 30;
+  for (int i = 0; i < 2; ++i) {
+    sim::ScenarioOptions o;
+    o.duration_s = 300;
+    o.objects = 10;
+    o.seed = 21 + i;
+    o.hover_fraction = 0.4;
+    o.regrasp_fraction = 0.4;
+    o.early_glance_fraction = 0.5;
+    o.jitter_m = 0.002;
+    o.jitter_deg = 0.2;
+    const std::string rec = test::scenario(fmt::format("situations{}", i), o);
+    const std::string out = test::temp_dir("situations_out") + "/ds";
+    RunStats stats = run_graph(parse_graph_line(curation_line(rec, out)));
+    EXPECT_EQ(stats.errors, 0);
+    const auto truth = sim::read_ground_truth(rec);
+    const auto reported = reported_events(out);
+    int primed = 0, picks = 0;
+    for (const auto& e : truth) {
+      const double te = ns_to_s(e.t_event);
+      SCOPED_TRACE(fmt::format("seed {}: {} {} at {:.3f} ({})", o.seed, e.object, to_string(e.action), te, e.gaze_case));
+      std::vector<const Reported*> found;
+      for (const auto& r : reported)
+        if (r.uid == e.object_uid && r.action == to_string(e.action) && std::abs(r.t_event - te) < 0.1) found.push_back(&r);
+      ASSERT_EQ(found.size(), 1u) << "one pick and one put per carry";
+      const Reported& r = *found[0];
+      EXPECT_LE(std::abs(r.t_event - te), frame + 1e-6);
+      // The window: t_e − 10 s for a pick, from the lift (the pick's t_e, within its frame) for a put.
+      EXPECT_NEAR(r.window_start, ns_to_s(e.window_start), frame + 1e-6);
+      if (e.primed) {
+        ++primed;
+        EXPECT_TRUE(r.kept) << r.reason;
+        EXPECT_LE(std::abs(r.t_prime - ns_to_s(e.t_prime)), gaze_period + 1e-6);
+      } else {
+        EXPECT_FALSE(r.kept) << "unprimed event was kept";
+        EXPECT_EQ(r.reason, "not primed");
+      }
+      picks += e.action == Action::kPick;
+      seen["hover"] += e.hover;
+      seen["regrasp"] += e.regrasp;
+      seen["glance"] += e.t_glance > 0;
+      if (e.primed_before_lift && !e.primed) ++seen["place seen only before the lift"];
+    }
+    EXPECT_EQ(reported.size(), truth.size()) << "events that are not in the ground truth";
+    auto index = index_of(out);
+    EXPECT_EQ(index["sequences"].size(), static_cast<std::size_t>(primed)) << "no extra sequences";
+    const auto& counters = index["recordings"][0]["counters"];
+    EXPECT_EQ(counters["in_hand_detector.picks"], picks);
+    EXPECT_EQ(counters["in_hand_detector.puts"], static_cast<int>(truth.size()) - picks);
+  }
+  for (const char* c : {"hover", "regrasp", "glance", "place seen only before the lift"}) EXPECT_GE(seen[c], 5) << c;
 }
 
 TEST(CurationGraph, SameBytesOnOneThreadTwoThreadsAndWithoutTheGraph) {

@@ -99,11 +99,30 @@ TEST(PrimeDetector, LooksOnlyInsideTheWindow) {
 }
 
 TEST(PrimeDetector, WindowStartsAtTheEventsOwnStart) {
-  // HD-EPIC puts: the window starts at max(t_e − 10, lift time).
+  // Puts (HD-EPIC's rule, and the in-hand detector's lift): the window starts at
+  // max(t_e − 10, lift time). The place looked at only before the lift is "not primed".
   Event e = event_at(20 * kS, Action::kPut);
   e.window_start = 16 * kS;
   auto out = run(stream(rays(0, 30 * kS, 14 * kS, 15 * kS), {e}));
   EXPECT_TRUE(test::payloads<Prime>(out).empty());
+  auto discards = test::payloads<Discard>(out);
+  ASSERT_EQ(discards.size(), 1u);
+  EXPECT_EQ(discards[0]->reason, "not primed");
+  EXPECT_EQ(discards[0]->event.window_start, 16 * kS);  // the window searched travels with it
+  // The same look after the lift primes it; a window start before t_e − 10 s is clipped to it.
+  e.window_start = 14 * kS;
+  out = run(stream(rays(0, 30 * kS, 14 * kS, 15 * kS), {e}));
+  ASSERT_EQ(test::payloads<Prime>(out).size(), 1u);
+  EXPECT_EQ(test::payloads<Prime>(out)[0]->t_prime, 14 * kS);
+  EXPECT_EQ(test::payloads<Prime>(out)[0]->event.window_start, 14 * kS);
+  e.window_start = 2 * kS;
+  out = run(stream(rays(0, 30 * kS, 14 * kS, 15 * kS), {e}));
+  ASSERT_EQ(test::payloads<Prime>(out).size(), 1u);
+  EXPECT_EQ(test::payloads<Prime>(out)[0]->event.window_start, 10 * kS);
+  // Without one, the window is [t_e − 10 s, t_e], and says so.
+  out = run(stream(rays(0, 30 * kS, 14 * kS, 15 * kS), {event_at(20 * kS)}));
+  ASSERT_EQ(test::payloads<Prime>(out).size(), 1u);
+  EXPECT_EQ(test::payloads<Prime>(out)[0]->event.window_start, 10 * kS);
 }
 
 TEST(PrimeDetector, NearMissCountsAtFourCentimetresNotAtTen) {

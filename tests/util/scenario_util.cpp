@@ -12,14 +12,17 @@ namespace fs = std::filesystem;
 namespace pr::test {
 
 std::string scenario(const std::string& name, double seconds, int objects, std::uint64_t seed) {
-  const std::string dir = fs::path(temp_dir("scenarios-" + name)) / name;
   sim::ScenarioOptions o;
-  o.out_dir = dir;
   o.duration_s = seconds;
   o.objects = objects;
   o.seed = seed;
-  sim::write_scenario(o);
-  return dir;
+  return scenario(name, o);
+}
+
+std::string scenario(const std::string& name, sim::ScenarioOptions options) {
+  options.out_dir = fs::path(temp_dir("scenarios-" + name)) / name;
+  sim::write_scenario(options);
+  return options.out_dir;
 }
 
 std::map<std::string, std::string> folder_contents(const std::string& dir) {

@@ -8,6 +8,8 @@ namespace pr::test {
 
 /// A generated recording at temp/<name> (made on first use).
 std::string scenario(const std::string& name, double seconds, int objects, std::uint64_t seed);
+/// The same with every option given (out_dir is set here).
+std::string scenario(const std::string& name, sim::ScenarioOptions options);
 
 /// Every file under `dir`, relative path → bytes.
 std::map<std::string, std::string> folder_contents(const std::string& dir);
