@@ -68,7 +68,7 @@ Pose add_jitter(const Pose& p, const ScenarioOptions& o, int object, std::int64_
   while (d.squaredNorm() > 1);
   Vec3 axis(2 * next() - 1, 2 * next() - 1, 2 * next() - 1);
   if (axis.norm() < 1e-6) axis = Vec3::UnitY();
-  const double angle = next() * o.jitter_deg * 3.14159265358979323846 / 180;
+  const double angle = next() * o.jitter_deg * kPi / 180;
   return {p.t + d * o.jitter_m, (p.q * Quat(Eigen::AngleAxisd(angle, axis.normalized()))).normalized()};
 }
 
@@ -207,8 +207,8 @@ class Scene {
   // Object pose at time t; `moving` is set when the object is not at rest.
   Pose object_pose(int k, double t, bool* moving = nullptr) const;
   // The pose written in the object row of trajectory frame `frame` (tracker noise included).
-  Pose written_object_pose(int k, std::int64_t frame, bool* moving = nullptr) const {
-    return add_jitter(object_pose(k, (object_row_time(opt_.traj_hz, frame) - kBase) * 1e-9, moving), opt_, k, frame);
+  Pose written_object_pose(int k, std::int64_t frame) const {
+    return add_jitter(object_pose(k, (object_row_time(opt_.traj_hz, frame) - kBase) * 1e-9), opt_, k, frame);
   }
   // The active fixation at time t, and the one before it.
   const Fixation& fixation(double t) const;

@@ -15,11 +15,12 @@ namespace {
 constexpr double kHz = 30;
 TimeNs frame_t(int k) { return static_cast<TimeNs>(k * 1e9 / kHz); }
 
-StreamInfo info() {
+StreamInfo info(bool hands = false) {
   StreamInfo s;
   s.dataset = "t";
   s.recording = "r";
-  s.has_body = true;
+  s.has_body = !hands;
+  s.has_hands = hands;
   return s;
 }
 
@@ -44,6 +45,7 @@ struct Script {
   bool worst_jitter = false;            // the noise flips between its extremes every frame
   bool double_rows = false;             // every pose also written 90 µs later (HOT3D)
   bool touches = false;                 // instead: the hand rests beside A 2 s of every 6
+  bool hand_tracking = false;           // world HandBatch (wrist and palm, as HOT3D), not a body
 };
 
 Vec3 carried(const Script& s, int k) {
@@ -71,6 +73,7 @@ std::vector<Envelope> make(const Script& s) {
   std::uniform_real_distribution<double> u(-1, 1);
   ObjectStateBatch obj;
   BodyBatch body;
+  HandBatch hands;
   const int hand_from = s.regrasp ? s.lift - 40 : s.lift - 10, hand_to = s.regrasp ? s.land + 40 : s.land + 10;
   for (int k = 0; k < s.frames; ++k) {
     const Vec3 p = carried(s, k);
@@ -107,7 +110,15 @@ std::vector<Envelope> make(const Script& s) {
     if (s.touches) near = (k / 60) % 3 == 1;
     bs.joints[21] = near ? p + Vec3(0, 0.08, 0) : Vec3(0.7, 0.9, 0);
     body.samples.push_back(bs);
+    HandSample h;
+    h.t = bs.t;
+    h.right_valid = true;
+    h.right_wrist = bs.joints[21];
+    h.right_palm = bs.joints[21] + Vec3(0, -0.04, 0.03);
+    hands.samples.push_back(h);
   }
+  if (s.hand_tracking)
+    return {test::env(info(true)), test::env(catalogue()), test::env(obj), test::env(hands), test::env(EndOfStream{})};
   return {test::env(info()), test::env(catalogue()), test::env(obj), test::env(body), test::env(EndOfStream{})};
 }
 
@@ -190,6 +201,21 @@ TEST(InHandDetector, ARegraspAddsNoEvent) {
   Script s;
   s.regrasp = true;
   expect_one_carry(events_of(make(s)), s);
+}
+
+TEST(InHandDetector, HandTrackingGetsTheSameCarries) {
+  // HOT3D's input: world wrists and palms from hand tracking instead of a body.
+  for (int situation = 0; situation < 3; ++situation) {
+    SCOPED_TRACE(situation);
+    Script s;
+    s.hand_tracking = true;
+    s.hover_hold = situation == 0 ? 3 : -1;
+    s.regrasp = situation == 1;
+    s.jitter_m = situation == 2 ? 0.002 : 0;
+    s.jitter_deg = situation == 2 ? 0.2 : 0;
+    s.double_rows = true;
+    expect_one_carry(events_of(make(s)), s, situation == 2 ? 1 : 0);
+  }
 }
 
 TEST(InHandDetector, RestingJitterMakesNoEvent) {
