@@ -102,7 +102,6 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
     const std::size_t a = std::min(i >= 2 ? i - 2 : 0, b >= 4 ? b - 4 : 0);
     const double span = ns_to_s(frame(tr, b).t - frame(tr, a).t);
     const int moving = span > 0 && offset(frame(tr, a), frame(tr, b), span) > 1 ? 1 : 0;
-    frame(tr, i).moving = moving;
     if (tr.last_state >= 0 && moving != tr.last_state) {
       // Refine to the raw boundary: the frames within the same tolerance of the rest pose, less
       // a last one whose step is larger than the steps between the rest frames (their noise).
@@ -133,14 +132,13 @@ void InHandDetector::advance_track(State& s, Track& tr, bool at_end, std::vector
   }
   // Hand proximity, and the in-hand segment boundaries it implies.
   while (tr.neared < end) {
-    Frame& f = frame(tr, tr.neared);
+    const Frame& f = frame(tr, tr.neared);
     int n = near_at(s, tr, f);
     if (n < 0) {
       // Hands may lag the objects a little; a hand stream that stopped must not hold frames forever.
       if (!at_end && tr.frames.back().t - f.t < max_hand_lag_) break;
       n = 0;
     }
-    f.near = n;
     if (n == 1 && tr.last_near != 1) tr.onsets.push_back(f.t);
     if (n == 0 && tr.last_near == 1) tr.offsets.push_back(f.t);
     tr.last_near = n;

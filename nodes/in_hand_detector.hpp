@@ -53,8 +53,6 @@ class InHandDetector : public Node {
   struct Frame {
     TimeNs t;
     Pose pose;
-    int moving = -1;  // smoothed state: -1 unknown, 0 stationary, 1 moving
-    int near = -1;    // -1 unknown
   };
   struct Candidate {
     Action action;  // kPick for a start, kPut for a stop

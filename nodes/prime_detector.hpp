@@ -8,8 +8,8 @@
 // t_p = the first gaze sample in W = [t_e − w, t_e] (or [window_start, t_e] when the event gives
 // one: HD-EPIC's put rule, and the in_hand_detector's lift time of a put) whose ray hits the target
 // (slab test) or passes within near_miss_m of it (object in front). The Prime's or Discard's event
-// carries the window start that was used as its window_start. Events carrying a dataset prime (HD-EPIC priming_info) use it when
-// use_annotated=true. Streaming: the node keeps only the last w + margin seconds of rays per
+// carries the window start that was used as its window_start. Events carrying a dataset prime
+// (HD-EPIC priming_info) use it when use_annotated=true. Streaming: the node keeps only the last w + margin seconds of rays per
 // stream and answers an event as soon as rays up to t_e have arrived (at once, usually).
 //
 // Parameters: window_s = 10, near_miss_m = 0.05, margin_s = 5, use_annotated = true

@@ -145,14 +145,13 @@ struct Task {
   TimeNs te_pick = 0, te_put = 0;
   // Situations (ScenarioOptions): a hover stop at Th, held until Th_end, before the 0.3 s set-down;
   // a regrasp (the wrist leaves and returns) over [regrasp_t0, regrasp_t0 + regrasp_len); the
-  // release after the set-down at release_at; a glance at the future place over [glance_t0, glance_t1).
+  // release after the set-down at release_at; a glance at the future place before the lift.
   bool hover = false;
   double Th = 0, Th_end = 0;
   int regrasp_at = -1;  // -1 none, 0 before the lift, 1 after the set-down
   double regrasp_t0 = 0, regrasp_len = 0;
   double release_at = 0;
   bool glance = false;
-  double glance_t0 = 0, glance_t1 = 0;
 };
 
 struct Fixation {
@@ -398,12 +397,6 @@ void Scene::build() {
   }
 
   // Events and the gaze plan.
-  auto frame_time = [&](double s) {  // object rows: trajectory frames + 700 ns (as ADT writes them)
-    return kBase + static_cast<TimeNs>(std::llround(std::floor(s * opt_.traj_hz + 1e-9) * 1e6 / opt_.traj_hz)) * 1000 + 700;
-  };
-  auto next_frame_time = [&](double s) {
-    return kBase + static_cast<TimeNs>(std::llround(std::ceil(s * opt_.traj_hz - 1e-9) * 1e6 / opt_.traj_hz)) * 1000 + 700;
-  };
   auto pick_case = [&]() -> std::string {
     double u = uniform(0, 1);
     if (u < opt_.unprimed_fraction) return "unprimed";
@@ -418,8 +411,10 @@ void Scene::build() {
     Task& k = tasks_[ti];
     const ObjectSpec& o = objects_[k.object];
     // The object rests until T4 (last stationary row ≤ T4) and stops at T7 (first row ≥ T7).
-    k.te_pick = frame_time(k.T4);
-    k.te_put = next_frame_time(k.T7);
+    const auto pick_frame = static_cast<std::int64_t>(std::floor(k.T4 * opt_.traj_hz + 1e-9));
+    const auto put_frame = static_cast<std::int64_t>(std::ceil(k.T7 * opt_.traj_hz - 1e-9));
+    k.te_pick = object_row_time(opt_.traj_hz, pick_frame);
+    k.te_put = object_row_time(opt_.traj_hz, put_frame);
     for (int which = 0; which < 2; ++which) {
       TruthEvent e;
       e.object_uid = o.uid;
@@ -428,9 +423,7 @@ void Scene::build() {
       e.t_event = which == 0 ? k.te_pick : k.te_put;
       // The target is the box at the pose written at t_e, tracker noise included, as a detector sees it.
       if (opt_.jitter_m > 0 || opt_.jitter_deg > 0) {
-        const auto frame = static_cast<std::int64_t>(which == 0 ? std::floor(k.T4 * opt_.traj_hz + 1e-9)
-                                                                : std::ceil(k.T7 * opt_.traj_hz - 1e-9));
-        e.target = world_box(o, written_object_pose(k.object, frame));
+        e.target = world_box(o, written_object_pose(k.object, which == 0 ? pick_frame : put_frame));
       } else {
         e.target = world_box(o, which == 0 ? k.P0 : k.P1);
       }
@@ -499,18 +492,16 @@ void Scene::build() {
       k.glance = false;
       continue;
     }
-    k.glance_t0 = uniform(from, to);
-    k.glance_t1 = k.glance_t0 + dur;
-    Fixation resume = fixation(k.glance_t1);
-    resume.t0 = k.glance_t1;
-    fix_.erase(std::remove_if(fix_.begin(), fix_.end(),
-                              [&](const Fixation& f) { return f.t0 >= k.glance_t0 && f.t0 < k.glance_t1; }),
+    const double t0 = uniform(from, to), t1 = t0 + dur;
+    Fixation resume = fixation(t1);
+    resume.t0 = t1;
+    fix_.erase(std::remove_if(fix_.begin(), fix_.end(), [&](const Fixation& f) { return f.t0 >= t0 && f.t0 < t1; }),
                fix_.end());
     const int put = static_cast<int>(2 * ti + 1);
-    fix_.push_back({k.glance_t0, Fixation::kBoxCentre, events_[put].target.center, put});
+    fix_.push_back({t0, Fixation::kBoxCentre, events_[put].target.center, put});
     fix_.push_back(resume);
     std::stable_sort(fix_.begin(), fix_.end(), by_start);
-    events_[put].t_glance = kBase + s_to_ns(k.glance_t0);
+    events_[put].t_glance = kBase + s_to_ns(t0);
   }
 }
 
@@ -871,7 +862,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     const Quat& q = s.world_T_device.q;
     put(traj, "primereach-scenario,{},-1,{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},0,0,0,0,0,0,0,-9.81,0,1\n",
         traj_us(k), s.world_T_device.t.x(), s.world_T_device.t.y(), s.world_T_device.t.z(), q.x(), q.y(), q.z(), q.w());
-    const TimeNs ts = traj_us(k) * 1000 + 700;
+    const TimeNs ts = object_row_time(opt.traj_hz, k);
     const double to = (ts - kBase) * 1e-9;
     for (std::size_t i = 0; i < scene.objects().size(); ++i) {
       bool moving = false;
