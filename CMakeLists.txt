@@ -44,7 +44,7 @@ if(PR_MODEL_SRC)
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
-file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp)
+file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp nodes/live/*.cpp)
 list(FILTER PR_NODES_SRC EXCLUDE REGEX "/nodes/generator\\.cpp$")
 add_library(pr_nodes STATIC ${PR_NODES_SRC})
 target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann_json Threads::Threads OpenSSL::Crypto)
@@ -63,7 +63,7 @@ target_link_libraries(primereach PRIVATE pr_graphs CLI11::CLI11 ${CMAKE_DL_LIBS}
 
 if(PR_MODEL_SRC)
   file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)
-  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp)
+  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp app/live_cmd.cpp)
   target_link_libraries(primereach-model PRIVATE pr_graphs pr_model CLI11::CLI11 ${CMAKE_DL_LIBS})
   add_dependencies(primereach primereach-model)
 endif()

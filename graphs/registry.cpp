@@ -19,6 +19,8 @@
 #include "nodes/sequence_cutter.hpp"
 #include "nodes/zmq_sink.hpp"
 #include "nodes/zmq_source.hpp"
+#include "nodes/live_source.hpp"
+#include "nodes/live_publisher.hpp"
 
 namespace pr {
 
@@ -106,6 +108,19 @@ Registry::Registry() {
              {"producers", "1 — senders whose end-of-link ends the stream"},
              {"max_message_mb", "64 — larger messages are rejected"}}},
            [](const Params& p) { return std::unique_ptr<Source>(new ZmqSource(p)); });
+  add_link({"live_source", "", "live devices over the live protocol (PULL, fan-in): one stream per session",
+            "network (../shared/spec/live-protocol.md)",
+            "StreamInfo, ObjectInfoBatch, PoseBatch, GazeSampleBatch, HandBatch(device), ObjectStateBatch, BodyBatch, "
+            "EventBatch, EndOfStream (with the session's counters)",
+            {{"listen", "required — e.g. tcp://*:5560 or ipc:///tmp/pr-live"},
+             {"idle_s", "10 — a stream silent this long is ended as if by bye"},
+             {"queue", "4096 — envelopes waiting for the graph; beyond, sample batches are dropped (overflows)"},
+             {"max_message_mb", "16 — larger messages are counted (oversized) and dropped"},
+             {"counters", "(none) — write the per-stream counters as JSON here at the end"},
+             {"progress_s", "0 — a progress line this often: streams, rates, drops, lag"},
+             {"duration_s", "0 — end after this long (0: until SIGINT/SIGTERM)"},
+             {"stop_after", "0 — end once this many sessions have ended and none is open"}}},
+           [](const Params& p) { return std::unique_ptr<Source>(new LiveSource(p)); });
   add_node({"gaze_projector", "", "eye gaze in the gaze frame -> world gaze rays (paper Eq. 1)",
             "PoseBatch, GazeSampleBatch, HandBatch(device)", "GazeRayBatch, HandBatch(world), the rest",
             {{"max_gap_s", "0.5"}, {"max_pending_s", "5"}, {"pose_history_s", "2"}}},
@@ -116,11 +131,11 @@ Registry::Registry() {
              {"angular_threshold", "0.3"}, {"search_s", "1"}, {"hands", "auto"}, {"same_frame_s", "0.005"},
              {"max_hand_lag_s", "30"}}},
            factory<InHandDetector>());
-  add_node({"reach_detector", "", "pick events where a wrist comes to rest after a reach (mocap without objects)",
-            "BodyBatch", "EventBatch, the rest",
+  add_node({"reach_detector", "", "pick events where a wrist comes to rest after a reach (mocap or live hands, no objects)",
+            "BodyBatch or world HandBatch", "EventBatch, the rest",
             {{"reach_speed", "0.4"}, {"rest_speed", "0.1"}, {"rest_hold_s", "0.2"}, {"min_reach_m", "0.2"},
              {"min_body_dist_m", "0.3"}, {"above_pelvis_m", "0.25"}, {"debounce_s", "1"}, {"smooth_frames", "5"},
-             {"max_gap_s", "0.5"}}},
+             {"max_gap_s", "0.5"}, {"head_to_pelvis_m", "0.65"}}},
            factory<ReachDetector>());
   add_node({"prime_detector", "", "prime time t_p: slab test + 5 cm near miss in [t_e - w, t_e]",
             "GazeRayBatch, EventBatch", "Prime or Discard per event, the rest",
@@ -149,6 +164,11 @@ Registry::Registry() {
              {"split_seed", "0"}, {"train_fraction", "0.7"}, {"delta", "0.25"}, {"sigma", "1.0"}, {"tau", "0.1"},
              {"require_onset", "false"}, {"reach", "0.10"}, {"loc_err", "0.5"}, {"print", "true"}}},
            factory<MetricsNode>());
+  add_node({"live_publisher", "", "every event, prime, discard and sequence as it happens: PUB (msgpack) and/or JSON lines",
+            "EventBatch, Prime, Discard, Sequence", "everything (pass-through)",
+            {{"publish", "(none) — PUB endpoint to bind, e.g. tcp://*:5561 (docs/live-output.md)"},
+             {"jsonl", "(none) — JSON-lines file, appended"}}},
+           factory<LivePublisher>());
   add_node({"event_log", "", "events, primes, discards, sequences, errors as JSON lines (stdout or file)",
             "EventBatch, Prime, Discard, Sequence, GeneratedSequence, ErrorReport", "everything (pass-through)",
             {{"file", "- (stdout)"}, {"kinds", "event,prime,discard,sequence,generated,error"}}},

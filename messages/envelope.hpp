@@ -22,7 +22,7 @@ struct Header {
   StreamId stream = 0;            // one recording / live session
   std::uint64_t seq = 0;          // per-stream, per-hop sequence number
   TimeNs t_capture = 0;           // first sample time (device clock)
-  TimeNs t_emit = 0;              // wall clock when emitted (latency bookkeeping)
+  TimeNs t_emit = 0;              // wall-clock ns when the (decisive) input entered the graph; 0 offline
   std::uint32_t flags = kFlagNone;
   bool operator==(const Header&) const = default;
 };

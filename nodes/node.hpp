@@ -29,6 +29,11 @@ class Emitter {
   void emit(StreamId stream, TimeNs t_capture, T&& body) {
     emit(make_envelope(stream, 0, t_capture, std::forward<T>(body)));
   }
+
+  /// Wall-clock ns at which the input being processed entered the graph (its header's t_emit;
+  /// 0 for recordings). The adapter stamps it on emitted envelopes that have none, so a live
+  /// result knows when the input that decided it arrived (latency, docs/live-output.md).
+  TimeNs input_wall_ns = 0;
 };
 
 /// How the graph builder places a node.

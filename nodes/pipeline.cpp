@@ -6,6 +6,7 @@
 namespace pr {
 
 bool process_safely(Node& node, const Envelope& in, Emitter& out) {
+  out.input_wall_ns = in.header.t_emit;
   try {
     node.process(in, out);
     return true;
@@ -21,6 +22,7 @@ bool process_safely(Node& node, const Envelope& in, Emitter& out) {
 }
 
 bool finish_safely(Node& node, Emitter& out) {
+  out.input_wall_ns = 0;
   try {
     node.finish(out);
     return true;

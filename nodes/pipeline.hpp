@@ -10,13 +10,15 @@
 
 namespace pr {
 
-/// Stamps each emitted envelope with the next sequence number of its stream (per hop).
+/// Stamps each emitted envelope with the next sequence number of its stream (per hop), and with
+/// the input's arrival time when it has none (Emitter::input_wall_ns).
 class StampingEmitter : public Emitter {
  public:
   explicit StampingEmitter(std::function<void(Envelope)> sink) : sink_(std::move(sink)) {}
   using Emitter::emit;
   void emit(Envelope env) override {
     env.header.seq = next_[env.header.stream]++;
+    if (env.header.t_emit == 0) env.header.t_emit = input_wall_ns;
     sink_(std::move(env));
   }
 

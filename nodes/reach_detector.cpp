@@ -27,6 +27,7 @@ ReachDetector::ReachDetector(const Params& p) {
   cfg_.debounce_s = p.real("debounce_s", cfg_.debounce_s);
   cfg_.smooth_frames = static_cast<int>(p.integer("smooth_frames", cfg_.smooth_frames));
   cfg_.max_gap_s = p.real("max_gap_s", cfg_.max_gap_s);
+  cfg_.head_to_pelvis_m = p.real("head_to_pelvis_m", cfg_.head_to_pelvis_m);
   p.check_all_used("reach_detector");
 
   auto bad = [](const std::string& what) { return ConfigError("reach_detector: " + what); };
@@ -47,17 +48,51 @@ void ReachDetector::process(const Envelope& in, Emitter& out) {
   const StreamId id = in.header.stream;
   switch (in.type()) {
     case MsgType::kStreamInfo: {
-      if (const auto* info = in.get<StreamInfo>()) streams_[id].up = info->world_up == 'z' ? 2 : 1;
+      if (const auto* info = in.get<StreamInfo>()) {
+        Stream& s = streams_[id];
+        s.up = info->world_up == 'z' ? 2 : 1;
+        // Objects mean the in_hand_detector decides; a client's own events mean the client does.
+        s.active = !info->has_objects && !info->has_events;
+        s.use_hands = !info->has_body;
+      }
       out.emit(in);
       return;
     }
-    case MsgType::kBody: {
+    case MsgType::kPose: {
       out.emit(in);
-      const auto* batch = in.get<BodyBatch>();
-      if (!batch) return;
+      const auto* batch = in.get<PoseBatch>();
+      if (batch && !batch->samples.empty()) {
+        Stream& s = streams_[id];
+        s.head = batch->samples.back().world_T_device.t;
+        s.has_head = true;
+      }
+      return;
+    }
+    case MsgType::kBody:
+    case MsgType::kHand: {
+      out.emit(in);
       Stream& s = streams_[id];
+      if (!s.active) return;
       std::vector<Event> events;
-      for (const auto& b : batch->samples) add_sample(s, b, events);
+      if (const auto* body = in.get<BodyBatch>()) {
+        for (const auto& b : body->samples) {
+          if (!b.joints[kLeftWrist].allFinite() || !b.joints[kRightWrist].allFinite()) {
+            ++s.skipped;
+            continue;
+          }
+          add_sample(s, b.t, {b.joints[kLeftWrist], b.joints[kRightWrist]}, {true, true}, b.joints[kPelvis], events);
+        }
+      } else if (const auto* hands = in.get<HandBatch>(); hands && s.use_hands) {
+        for (const auto& h : hands->samples) {
+          if (h.in_device_frame || !s.has_head) {
+            ++s.skipped;  // hands need the world frame (gaze_projector) and a head position
+            continue;
+          }
+          Vec3 pelvis = s.head;
+          pelvis[s.up] -= cfg_.head_to_pelvis_m;
+          add_sample(s, h.t, {h.left_wrist, h.right_wrist}, {h.left_valid, h.right_valid}, pelvis, events);
+        }
+      }
       if (events.empty()) return;
       std::stable_sort(events.begin(), events.end(),
                        [](const Event& a, const Event& b) { return a.t_event < b.t_event; });
@@ -80,15 +115,14 @@ void ReachDetector::process(const Envelope& in, Emitter& out) {
   }
 }
 
-void ReachDetector::add_sample(Stream& s, const BodySample& b, std::vector<Event>& events) {
-  const Vec3& lw = b.joints[kLeftWrist];
-  const Vec3& rw = b.joints[kRightWrist];
-  const Vec3& pelvis = b.joints[kPelvis];
-  if ((s.last_t != kNoTime && b.t <= s.last_t) || !lw.allFinite() || !rw.allFinite() || !pelvis.allFinite()) {
+void ReachDetector::add_sample(Stream& s, TimeNs t, std::array<Vec3, 2> wrist, std::array<bool, 2> valid,
+                               const Vec3& pelvis, std::vector<Event>& events) {
+  for (int side = 0; side < 2; ++side) valid[side] = valid[side] && wrist[side].allFinite();
+  if ((s.last_t != kNoTime && t <= s.last_t) || !(valid[0] || valid[1]) || !pelvis.allFinite()) {
     ++s.skipped;  // speeds need strictly increasing times and real positions
     return;
   }
-  if (s.last_t != kNoTime && b.t - s.last_t > max_gap_ns_) {
+  if (s.last_t != kNoTime && t - s.last_t > max_gap_ns_) {
     // Never bridge a gap: restart both wrists (the debounce memory survives).
     s.window.clear();
     for (auto& w : s.wrists) {
@@ -97,8 +131,8 @@ void ReachDetector::add_sample(Stream& s, const BodySample& b, std::vector<Event
       w.last_event = keep;
     }
   }
-  s.last_t = b.t;
-  s.window.push_back({b.t, {lw, rw}, pelvis});
+  s.last_t = t;
+  s.window.push_back({t, {wrist[0], wrist[1]}, {valid[0], valid[1]}, pelvis});
   const auto n = static_cast<std::size_t>(cfg_.smooth_frames);
   if (s.window.size() > n) s.window.pop_front();
   if (s.window.size() < n) return;
@@ -107,6 +141,13 @@ void ReachDetector::add_sample(Stream& s, const BodySample& b, std::vector<Event
   const Sample& mid = s.window[n / 2];
   double dt = ns_to_s(last.t - first.t);
   for (int side = 0; side < 2; ++side) {
+    if (!(first.valid[side] && last.valid[side] && mid.valid[side])) {
+      // A hand the tracker lost: its reach starts over once it is seen again.
+      TimeNs keep = s.wrists[side].last_event;
+      s.wrists[side] = Wrist{};
+      s.wrists[side].last_event = keep;
+      continue;
+    }
     double speed = (last.wrist[side] - first.wrist[side]).norm() / dt;
     update(s, side, mid.t, mid.wrist[side], mid.pelvis, speed, events);
   }

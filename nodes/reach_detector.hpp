@@ -2,8 +2,12 @@
 // reach_detector: pick events for motion capture without objects. As GIMO does, the target of a
 // reach is the wrist position at t_e, here the moment a wrist comes to rest after a reach.
 //
-// Takes BodyBatch (22 HumanML3D joints; up axis from the stream's StreamInfo, default Y) and
-// forwards every envelope unchanged. Per stream and per wrist:
+// Takes BodyBatch (22 HumanML3D joints; up axis from the stream's StreamInfo, default Y) or, for a
+// stream without a body (an Aria Gen 2 live stream), world-frame HandBatch (after gaze_projector)
+// with the pelvis taken as head_to_pelvis_m below the device (the last PoseBatch); a hand the
+// tracker lost (valid = false) restarts that wrist. It stays silent on streams whose StreamInfo has
+// objects (the in_hand_detector decides there) or events (the client decides), and forwards every
+// envelope unchanged. Per stream and per wrist:
 //   moving   smoothed wrist speed rises above reach_speed
 //   rest     it then stays below rest_speed for rest_hold_s; t_e = the first slow sample
 //   accepted if the wrist moved >= min_reach_m since it was last slow, rests >= min_body_dist_m from
@@ -29,6 +33,9 @@
 //   debounce_s=1.0       s, minimum gap between events of one wrist
 //   smooth_frames=5      samples in the speed window (>= 2)
 //   max_gap_s=0.5        s, a larger gap between body samples restarts detection
+//   head_to_pelvis_m=0.65 m, hands only: the pelvis this far below the device (eye height ~1.6 m,
+//                        pelvis ~0.95 m for an adult)
+#include <array>
 #include <deque>
 #include <unordered_map>
 
@@ -48,6 +55,7 @@ class ReachDetector : public Node {
     double debounce_s = 1.0;
     int smooth_frames = 5;
     double max_gap_s = 0.5;
+    double head_to_pelvis_m = 0.65;
   };
 
   explicit ReachDetector(const Params& p = {});
@@ -68,17 +76,22 @@ class ReachDetector : public Node {
   struct Sample {
     TimeNs t;
     Vec3 wrist[2];
+    bool valid[2];
     Vec3 pelvis;
   };
   struct Stream {
     int up = 1;  // index of the world up axis
+    bool active = true, use_hands = false;
+    bool has_head = false;
+    Vec3 head = Vec3::Zero();  // device position from the latest pose
     std::deque<Sample> window;
     Wrist wrists[2];
     TimeNs last_t = kNoTime;
     std::int64_t events = 0, skipped = 0;
   };
 
-  void add_sample(Stream& s, const BodySample& b, std::vector<Event>& events);
+  void add_sample(Stream& s, TimeNs t, std::array<Vec3, 2> wrist, std::array<bool, 2> valid, const Vec3& pelvis,
+                  std::vector<Event>& events);
   void update(Stream& s, int side, TimeNs t, const Vec3& p, const Vec3& pelvis, double speed,
               std::vector<Event>& events);
 

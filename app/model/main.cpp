@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   pr::model_cli::add_generate(app, rc);
   pr::cli::add_run(app, rc);  // graphs with a generator node
   pr::cli::add_nodes(app, rc);
+  pr::cli::add_live(app, rc);  // live --checkpoint (a generator in the graph)
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

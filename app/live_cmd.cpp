@@ -1,0 +1,138 @@
+// primereach live — the live curation graph: live devices in (the live protocol), events, primes,
+// discards and sequences out as they happen, and a dataset that grows on disk while it runs.
+// Built into both binaries: with --checkpoint the graph has a generator, so primereach hands the
+// command to primereach-model.
+#include <csignal>
+#include <filesystem>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "app/cli.hpp"
+#include "app/run_cmd.hpp"
+#include "nodes/live_source.hpp"
+
+namespace pr::cli {
+
+namespace {
+
+struct LiveArgs {
+  std::string listen, out, publish, jsonl, checkpoint, condition, device = "cpu";
+  double idle_s = 10, progress_s = 5, duration_s = 0, window_s = 10, near_miss_m = 0.05, min_movement_m = 0.1;
+  double index_interval_s = 5;
+  int index_every = 20, threads = 0, stop_after = 0, dno_iters = 0, queue = 4096;
+  unsigned split_seed = 0;
+};
+
+void on_live_stop_signal(int) { LiveSource::request_stop(); }
+
+std::string num(double v) { return fmt::format("{}", v); }
+
+GraphSpec live_graph(const LiveArgs& a) {
+  GraphSpec g;
+  Params src;
+  src.set("listen", a.listen);
+  src.set("idle_s", num(a.idle_s));
+  src.set("queue", fmt::format("{}", a.queue));
+  src.set("progress_s", num(a.progress_s));
+  src.set("counters", (std::filesystem::path(a.out) / "live_counters.json").string());
+  if (a.duration_s > 0) src.set("duration_s", num(a.duration_s));
+  if (a.stop_after > 0) src.set("stop_after", fmt::format("{}", a.stop_after));
+  g.nodes.push_back({"live_source", src});
+  g.nodes.push_back({"gaze_projector", {}});
+  // The event source follows what each stream has: objects -> in_hand_detector; hands or body
+  // without objects -> reach_detector; a client that declares `event` -> its own events (both
+  // detectors stay silent on it).
+  g.nodes.push_back({"in_hand_detector", {}});
+  g.nodes.push_back({"reach_detector", {}});
+  Params prime;
+  prime.set("window_s", num(a.window_s));
+  prime.set("near_miss_m", num(a.near_miss_m));
+  g.nodes.push_back({"prime_detector", prime});
+  Params cut;
+  cut.set("min_movement_m", num(a.min_movement_m));
+  g.nodes.push_back({"sequence_cutter", cut});
+  g.nodes.push_back({"feature_encoder", {}});
+  if (!a.checkpoint.empty()) {
+    Params gen;
+    gen.set("checkpoint", a.checkpoint);
+    gen.set("split", "all");
+    gen.set("device", a.device);
+    if (!a.condition.empty()) gen.set("condition", a.condition);
+    if (a.dno_iters > 0) gen.set("dno_iters", fmt::format("{}", a.dno_iters));
+    g.nodes.push_back({"generator", gen});
+  }
+  if (!a.publish.empty() || !a.jsonl.empty()) {
+    Params pub;
+    if (!a.publish.empty()) pub.set("publish", a.publish);
+    if (!a.jsonl.empty()) pub.set("jsonl", a.jsonl);
+    g.nodes.push_back({"live_publisher", pub});
+  }
+  Params w;
+  w.set("out", a.out);
+  w.set("live", "true");
+  w.set("index_every", fmt::format("{}", a.index_every));
+  w.set("index_interval_s", num(a.index_interval_s));
+  w.set("split_seed", fmt::format("{}", a.split_seed));
+  g.nodes.push_back({"dataset_writer", w});
+  return g;
+}
+
+}  // namespace
+
+void add_live(CLI::App& app, int& rc) {
+  auto* cmd = app.add_subcommand(
+      "live", "live curation: devices stream in over the live protocol; events, primes and sequences as they happen");
+  auto a = std::make_shared<LiveArgs>();
+  cmd->add_option("--listen", a->listen, "endpoint to bind for clients (PULL), e.g. tcp://*:5560")->required();
+  cmd->add_option("--out", a->out, "dataset folder; grows while the session runs, reused on restart")->required();
+  cmd->add_option("--publish", a->publish, "PUB endpoint for results as they happen (docs/live-output.md)");
+  cmd->add_option("--events-jsonl", a->jsonl, "append the same results as JSON lines to this file");
+  cmd->add_option("--checkpoint", a->checkpoint, "generate motion for each sequence with this model");
+  cmd->add_option("--condition", a->condition, "generator condition (default: the model's)");
+  cmd->add_option("--dno-iters", a->dno_iters, "generator noise-optimisation iterations (0 = none)");
+  cmd->add_option("--device", a->device, "generator device: cpu or cuda")->capture_default_str();
+  cmd->add_option("--idle-s", a->idle_s, "a stream silent this long (wall time) is ended")->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--queue", a->queue, "envelopes waiting for the graph before sample batches are dropped")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--window-s", a->window_s, "prime window w")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--near-miss-m", a->near_miss_m, "near-miss distance")->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--min-movement-m", a->min_movement_m, "sequence movement filter")->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--index-every", a->index_every, "rewrite index.json after this many new sequences")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--index-interval-s", a->index_interval_s, "... or after this many seconds")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--split-seed", a->split_seed, "train/test split seed")->capture_default_str();
+  cmd->add_option("--progress-s", a->progress_s, "progress line period (0 = none)")->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--duration-s", a->duration_s, "end after this long (default: until SIGINT/SIGTERM)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--stop-after", a->stop_after, "end once this many sessions have ended and none is open")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", a->threads, "worker threads (0 = all cores)");
+  cmd->callback([a, &rc] {
+    try {
+      std::filesystem::create_directories(a->out);
+      GraphSpec spec = live_graph(*a);
+      // SIGINT/SIGTERM end the session cleanly: open streams are flushed, the index is written.
+      struct sigaction sa {};
+      sa.sa_handler = on_live_stop_signal;
+      sigemptyset(&sa.sa_mask);
+      sa.sa_flags = SA_RESETHAND;  // a second signal kills at once
+      sigaction(SIGINT, &sa, nullptr);
+      sigaction(SIGTERM, &sa, nullptr);
+      RunOptions opt;
+      opt.threads = a->threads;
+      opt.in_flight_per_file = 64;  // live batches are small; let the graph pipeline them
+      rc = run_spec(spec, opt);
+      spdlog::info("live: session over; dataset in {}", a->out);
+    } catch (const std::exception& e) {
+      spdlog::error("live: {}", e.what());
+      rc = kUsage;
+    }
+  });
+}
+
+}  // namespace pr::cli
