@@ -49,17 +49,30 @@ void PrimeDetector::answer(StreamId sid, State& s, const Event& event, Emitter& 
   discard(sid, s, e, any ? "not primed" : "no gaze in window", out);
 }
 
+bool PrimeDetector::primed_so_far(const State& s, const Event& e) const {
+  if (e.annotated_unprimed || e.annotated_prime != kNoTime) return false;  // answer() decides those
+  const TimeNs start = e.window_start != kNoTime ? std::max(e.window_start, e.t_event - window_) : e.t_event - window_;
+  if (s.pruned_before != kNoTime && start < s.pruned_before) return false;
+  for (std::size_t i = s.rays.lower_bound(start, [](const GazeRay& r, TimeNs t) { return r.t < t; });
+       i < s.rays.size() && s.rays[i].t <= e.t_event; ++i)
+    if (intersect(s.rays[i].origin, s.rays[i].dir, e.target, near_miss_m_).primed()) return true;
+  return false;
+}
+
 void PrimeDetector::answer_ready(StreamId sid, State& s, Emitter& out, bool at_end) {
   // Events are answered in t_e order once rays up to t_e are in (or at the end of the stream).
+  // An event whose window already holds a priming ray is answered at once: rays arrive in time
+  // order, so the first one found is t_p whatever comes later (a live stream's events often come
+  // before the rays up to t_e do).
   std::sort(s.waiting.begin(), s.waiting.end(), [](const Event& a, const Event& b) {
     return a.t_event != b.t_event ? a.t_event < b.t_event : a.key < b.key;
   });
-  std::size_t done = 0;
-  for (; done < s.waiting.size(); ++done) {
-    if (!at_end && (s.newest == kNoTime || s.waiting[done].t_event > s.newest)) break;
-    answer(sid, s, s.waiting[done], out);
+  std::vector<Event> still;
+  for (const Event& e : s.waiting) {
+    if (at_end || (s.newest != kNoTime && e.t_event <= s.newest) || primed_so_far(s, e)) answer(sid, s, e, out);
+    else still.push_back(e);
   }
-  s.waiting.erase(s.waiting.begin(), s.waiting.begin() + static_cast<std::ptrdiff_t>(done));
+  s.waiting.swap(still);
 }
 
 void PrimeDetector::prune(State& s) {

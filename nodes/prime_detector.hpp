@@ -10,7 +10,8 @@
 // (slab test) or passes within near_miss_m of it (object in front). The Prime's or Discard's event
 // carries the window start that was used as its window_start. Events carrying a dataset prime
 // (HD-EPIC priming_info) use it when use_annotated=true. Streaming: the node keeps only the last w + margin seconds of rays per
-// stream and answers an event as soon as rays up to t_e have arrived (at once, usually).
+// stream and answers an event as soon as rays up to t_e have arrived (at once, usually), or as
+// soon as a ray that primes it has (rays come in time order: the first hit is t_p, whatever follows).
 //
 // Parameters: window_s = 10, near_miss_m = 0.05, margin_s = 5, use_annotated = true
 // Counters on EndOfStream: prime_detector.{events, primed, hits, near_misses}
@@ -44,6 +45,7 @@ class PrimeDetector : public Node {
   void answer(StreamId sid, State& s, const Event& e, Emitter& out);
   void discard(StreamId sid, State& s, const Event& e, const char* reason, Emitter& out);
   void answer_ready(StreamId sid, State& s, Emitter& out, bool at_end);
+  bool primed_so_far(const State& s, const Event& e) const;
   void prune(State& s);
 
   TimeNs window_, margin_;

@@ -153,12 +153,30 @@ TEST(PrimeDetector, AnswersAsSoonAsGazeCoversTheEvent) {
   nodes.push_back(std::make_unique<PrimeDetector>());
   SequentialPipeline p(std::move(nodes));
   p.push(test::env(info()));
-  p.push(test::env(rays(0, 5 * kS, 3 * kS, 4 * kS)));
+  p.push(test::env(rays(0, 5 * kS, 6 * kS, 6 * kS)));  // never on target so far
   p.push(test::env(EventBatch{{event_at(6 * kS)}}, 1, 6 * kS));  // gaze only up to 4.9 s so far
   EXPECT_TRUE(test::payloads<Prime>(p.output()).empty());
-  p.push(test::env(rays(5 * kS, 7 * kS, 0, 0), 1, 5 * kS));
+  EXPECT_TRUE(test::payloads<Discard>(p.output()).empty());  // a later ray may still prime it
+  p.push(test::env(rays(5 * kS, 7 * kS, 5'500'000'000, 6 * kS), 1, 5 * kS));
   ASSERT_EQ(test::payloads<Prime>(p.output()).size(), 1u);  // before the end of the stream
+  EXPECT_EQ(test::payloads<Prime>(p.output())[0]->t_prime, 5'500'000'000);
+}
+
+TEST(PrimeDetector, AnswersAtOnceWhenARayAlreadyPrimesTheEvent) {
+  // Live: an event may arrive before the rays up to its t_e. A priming ray already in its window
+  // is t_p whatever follows (rays arrive in time order), so the answer need not wait.
+  std::vector<std::unique_ptr<Node>> nodes;
+  nodes.push_back(std::make_unique<PrimeDetector>());
+  SequentialPipeline p(std::move(nodes));
+  p.push(test::env(info()));
+  p.push(test::env(rays(0, 5 * kS, 3 * kS, 4 * kS)));
+  p.push(test::env(EventBatch{{event_at(6 * kS)}}, 1, 6 * kS));
+  ASSERT_EQ(test::payloads<Prime>(p.output()).size(), 1u);
   EXPECT_EQ(test::payloads<Prime>(p.output())[0]->t_prime, 3 * kS);
+  // The same answer as when the rays up to t_e were there first.
+  auto offline = run(stream(rays(0, 7 * kS, 3 * kS, 4 * kS), {event_at(6 * kS)}));
+  ASSERT_EQ(test::payloads<Prime>(offline).size(), 1u);
+  EXPECT_EQ(*test::payloads<Prime>(offline)[0], *test::payloads<Prime>(p.output())[0]);
 }
 
 TEST(PrimeDetector, HistoryStaysBounded) {
