@@ -108,6 +108,7 @@ void PrimeDetector::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kEvent: {
+      out.emit(in);  // the event goes on before its answer (live_publisher reports both)
       State& s = streams_[sid];
       for (const auto& e : in.get<EventBatch>()->events) {
         ++s.events;

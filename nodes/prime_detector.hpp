@@ -1,7 +1,8 @@
 #pragma once
 // prime_detector — finds the prime time t_p of each pick/put event (paper Eq. 2, curation.md §4).
 //
-// Input:  GazeRayBatch, EventBatch, StreamInfo; everything is forwarded unchanged except events.
+// Input:  GazeRayBatch, EventBatch, StreamInfo; everything is forwarded unchanged (an EventBatch
+//         before the answers to its events).
 // Output: Prime for each primed event, Discard (stage "prime_detector") for the others:
 //         "no location", "no gaze", "no gaze in window", "not primed", "not primed (annotation)",
 //         "window no longer in history".

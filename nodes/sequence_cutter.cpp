@@ -180,6 +180,7 @@ void SequenceCutter::process(const Envelope& in, Emitter& out) {
       return;
     }
     case MsgType::kPrime: {
+      out.emit(in);  // the prime goes on at once (live_publisher), the sequence when it is cut
       State& s = streams_[sid];
       s.waiting.push_back(*in.get<Prime>());
       cut_ready(sid, s, false, out);

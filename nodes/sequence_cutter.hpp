@@ -1,8 +1,8 @@
 #pragma once
 // sequence_cutter — cuts the body motion of each primed event, [t_p − 2 s, t_e] (curation.md §5-6).
 //
-// Input:  StreamInfo, BodyBatch (22 joints, native world), GazeRayBatch, Prime; everything else is
-//         forwarded.
+// Input:  StreamInfo, BodyBatch (22 joints, native world), GazeRayBatch, Prime; Prime and everything
+//         else is forwarded (a Prime at once, so results downstream see it before its sequence).
 // Output: Sequence per prime (20-fps frames s−1 .. e+1 in the Y-up world frame, with the target
 //         converted the same way), or Discard (stage "sequence_cutter"): "minimal movement",
 //         "no body at event", "body starts after the prime", "too short", "body gap".
