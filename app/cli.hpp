@@ -17,9 +17,12 @@ void add_nodes(CLI::App& app, int& rc);
 void add_scenario(CLI::App& app, int& rc);
 void add_demo(CLI::App& app, int& rc);
 void add_bench(CLI::App& app, int& rc);
+void add_bench_live(CLI::App& bench, int& rc);  // bench live (app/bench_live.cpp)
 void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);
+void add_replay(CLI::App& app, int& rc);
+void add_live(CLI::App& app, int& rc);  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.
 struct Prediction {

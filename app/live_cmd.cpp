@@ -4,10 +4,12 @@
 // command to primereach-model.
 #include <csignal>
 #include <filesystem>
+#include <thread>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "app/cli.hpp"
+#include "app/live_cmd.hpp"
 #include "app/run_cmd.hpp"
 #include "nodes/live_source.hpp"
 
@@ -15,17 +17,15 @@ namespace pr::cli {
 
 namespace {
 
-struct LiveArgs {
-  std::string listen, out, publish, jsonl, checkpoint, condition, device = "cpu";
-  double idle_s = 10, progress_s = 5, duration_s = 0, window_s = 10, near_miss_m = 0.05, min_movement_m = 0.1;
-  double index_interval_s = 5;
-  int index_every = 20, threads = 0, stop_after = 0, dno_iters = 0, queue = 4096;
-  unsigned split_seed = 0;
-};
-
 void on_live_stop_signal(int) { LiveSource::request_stop(); }
 
 std::string num(double v) { return fmt::format("{}", v); }
+
+}  // namespace
+
+int live_threads(int requested) {
+  return requested > 0 ? requested : static_cast<int>(std::thread::hardware_concurrency()) + 4;
+}
 
 GraphSpec live_graph(const LiveArgs& a) {
   GraphSpec g;
@@ -77,8 +77,6 @@ GraphSpec live_graph(const LiveArgs& a) {
   return g;
 }
 
-}  // namespace
-
 void add_live(CLI::App& app, int& rc) {
   auto* cmd = app.add_subcommand(
       "live", "live curation: devices stream in over the live protocol; events, primes and sequences as they happen");
@@ -111,7 +109,7 @@ void add_live(CLI::App& app, int& rc) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--stop-after", a->stop_after, "end once this many sessions have ended and none is open")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--threads", a->threads, "worker threads (0 = all cores)");
+  cmd->add_option("--threads", a->threads, "worker threads (0 = the cores + 4: some of them mostly wait)");
   cmd->callback([a, &rc] {
     try {
       std::filesystem::create_directories(a->out);
@@ -124,7 +122,7 @@ void add_live(CLI::App& app, int& rc) {
       sigaction(SIGINT, &sa, nullptr);
       sigaction(SIGTERM, &sa, nullptr);
       RunOptions opt;
-      opt.threads = a->threads;
+      opt.threads = live_threads(a->threads);
       opt.in_flight_per_file = 64;  // live batches are small; let the graph pipeline them
       rc = run_spec(spec, opt);
       spdlog::info("live: session over; dataset in {}", a->out);

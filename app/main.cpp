@@ -13,11 +13,15 @@
 namespace {
 
 // Commands that need libtorch live in primereach-model, next to this binary: training,
-// generation, their benchmarks, graphs with a generator node, and the node list (which has it).
+// generation, their benchmarks, graphs with a generator node (run, live --checkpoint), and the node
+// list (which has it).
 bool is_model_command(int argc, char** argv) {
   if (argc < 2) return false;
   const std::string a = argv[1];
   if (a == "train" || a == "generate" || a == "nodes") return true;
+  if (a == "live")
+    for (int i = 2; i < argc; ++i)
+      if (std::strcmp(argv[i], "--checkpoint") == 0 || std::strncmp(argv[i], "--checkpoint=", 13) == 0) return true;
   if (a == "run")
     for (int i = 2; i < argc; ++i)
       if (pr::cli::graph_needs_model(argv[i])) return true;
@@ -60,6 +64,8 @@ int main(int argc, char** argv) {
   pr::cli::add_doctor(app, rc);
   pr::cli::add_motion_commands(app, rc);
   pr::cli::add_evaluate(app, rc);
+  pr::cli::add_replay(app, rc);
+  pr::cli::add_live(app, rc);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

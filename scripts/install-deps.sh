@@ -15,6 +15,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libpng-dev zlib1g-dev
   libssl-dev                       # SHA-256 (dataset checksums in evaluation results)
+  python3-zmq python3-msgpack      # examples/live_client_mps.py, examples/aria_gen2_bridge.py
 )
 
 missing=()
