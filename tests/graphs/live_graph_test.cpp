@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdlib>
+#include <iostream>
 #include <filesystem>
 #include <fmt/format.h>
 #include <fstream>
@@ -321,6 +323,79 @@ TEST(LiveGraph, SigtermEndsTheSessionCleanly) {
   ASSERT_EQ(receiver.wait(30), 0) << test::read_text(run.dir + "/live.log");
   EXPECT_FALSE(sequences_of(run.out).empty());
   EXPECT_TRUE(fs::exists(run.out + "/live_counters.json"));
+}
+
+/// A python3 with pyzmq and msgpack (Debian's python3-zmq, python3-msgpack), or "".
+std::string python_with_zmq() {
+  for (const char* py : {"/usr/bin/python3", "python3"})
+    if (std::system(fmt::format("{} -c 'import zmq, msgpack' >/dev/null 2>&1", py).c_str()) == 0) return py;
+  return "";
+}
+
+/// The per-stream curation counters of a live dataset (what each node counted), without the
+/// receiver's own message bookkeeping.
+std::map<std::string, json> curation_counters(const std::string& out) {
+  std::map<std::string, json> by_recording;
+  json index = index_of(out);
+  for (const auto& r : index["recordings"]) {
+    json c = r["counters"];
+    c.erase("live_source.messages");  // the two clients batch alike, but count their own way
+    by_recording[r["recording"].get<std::string>()] = c;
+  }
+  return by_recording;
+}
+
+TEST(LiveGraph, ThePythonClientIsCuratedLikeReplay) {
+  const std::string py = python_with_zmq();
+  if (py.empty()) GTEST_SKIP() << "no python3 with zmq and msgpack (python3-zmq, python3-msgpack)";
+  if (!test::has_data()) GTEST_SKIP() << "no bundled data";
+  const std::string mps = test::data_dir() + "/aria/mps_sample";
+  const std::string client = std::string(PR_TESTDATA_DIR) + "/../../examples/live_client_mps.py";
+  std::map<std::string, std::multiset<std::string>> results;
+  std::map<std::string, std::map<std::string, json>> counters;
+  for (const std::string who : {"python", "replay"}) {
+    LiveRun run("mps-" + who);
+    Process receiver(run.receiver_args(1), run.dir + "/live.log");
+    const std::string args = fmt::format("{} --to {} --speed 10 --stream mps_sample", mps, run.ep);
+    Process sender(who == "python" ? client + " " + args : "replay --format mps " + args, run.dir + "/client.log",
+                   who == "python" ? py : PR_BINARY);
+    ASSERT_EQ(sender.wait(120), 0) << who << ": " << test::read_text(run.dir + "/client.log");
+    ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
+    results[who] = decisions(read_jsonl(run.jsonl));
+    counters[who] = curation_counters(run.out);
+    json live_counters = json::parse(test::read_text(run.out + "/live_counters.json"));
+    const auto& c = live_counters["streams"]["mps_sample"];
+    EXPECT_GT(c["samples"]["gaze"].get<int>(), 100) << who;
+    EXPECT_GT(c["samples"]["hands"].get<int>(), 10) << who;
+    EXPECT_EQ(c["seq_gaps"], 0) << who;
+  }
+  EXPECT_EQ(results["python"], results["replay"]);
+  EXPECT_EQ(counters["python"], counters["replay"]);
+  ASSERT_TRUE(counters["python"].count("mps_sample"));
+  EXPECT_GT(counters["python"]["mps_sample"]["gaze_projector.rays"].get<int>(), 100);
+}
+
+TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
+  // Gen 2 rates (gaze 30 Hz, pose and hands 10 Hz, 100-ms batches) from a 5-minute recording
+  // looped, at 120x: 10 minutes of session (2 loops) against 2 hours (24 loops).
+  auto rec = test::scenario("live-soak", 300, 6, 9);
+  std::map<int, long> peak_kb;
+  for (int loops : {2, 24}) {
+    LiveRun run(fmt::format("soak{}", loops));
+    Process receiver(run.receiver_args(1, 5), run.dir + "/live.log");
+    Process client(fmt::format("replay --format adt {} --to {} --profile gen2 --loop {} --speed 120", rec, run.ep,
+                               loops),
+                   run.dir + "/replay.log");
+    ASSERT_EQ(client.wait(300), 0) << test::read_text(run.dir + "/replay.log");
+    ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
+    peak_kb[loops] = receiver.peak_rss_kb();
+    json c = json::parse(test::read_text(run.out + "/live_counters.json"))["streams"].begin().value();
+    EXPECT_EQ(c["overflows"], 0);
+    EXPECT_GT(c["samples"]["gaze"].get<double>(), loops * 300 * 30 * 0.95);  // the whole session arrived
+  }
+  std::cerr << fmt::format("peak RSS of the receiver: 10-minute session {} kB, 2-hour session {} kB\n", peak_kb[2],
+                           peak_kb[24]);
+  EXPECT_LE(peak_kb[24], peak_kb[2] * 1.10);
 }
 
 }  // namespace
