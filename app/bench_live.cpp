@@ -1,7 +1,9 @@
 // primereach bench live — latency and capacity of the live graph (`primereach live`), in one
 // process: the receiver graph, a subscriber on its PUB socket, and the clients (one thread and
 // one PUSH socket per stream) all share the machine's cores, so the figures are pessimistic for a
-// receiver that has the machine to itself.
+// receiver that has the machine to itself. The synthetic headsets tick out of phase (headset i of
+// n starts i/n of a 100-ms batch period late), as independent devices do; in phase, every event of
+// all streams arrives in one burst and the last waits for the others (p99 ~25 ms at 64 streams).
 //   (a) an external `event` message received → its prime published, N synthetic Aria Gen 2-rate
 //       streams at 1× (pose 10 Hz, gaze 30 Hz, hands 10 Hz, batches every 100 ms, one event per
 //       stream per second);
@@ -67,7 +69,7 @@ json to_json(const Stats& s) { return {{"n", s.n}, {"p50", s.p50}, {"p99", s.p99
 /// The live graph in a thread of this process, publishing on `publish`.
 class Receiver {
  public:
-  Receiver(const std::string& listen, const std::string& publish, const std::string& out) {
+  Receiver(const std::string& listen, const std::string& publish, const std::string& out, bool profile) {
     LiveArgs a;
     a.listen = listen;
     a.publish = publish;
@@ -78,11 +80,13 @@ class Receiver {
     fs::create_directories(out);
     LiveSource::reset_stop();
     spec_ = live_graph(a);
-    thread_ = std::thread([this] {
+    thread_ = std::thread([this, profile] {
       RunOptions opt;
       opt.in_flight_per_file = 64;
       opt.threads = live_threads(0);
+      opt.profile = profile;
       stats_ = run_graph(spec_, opt);
+      for (const auto& [stage, sec] : stats_.profile) spdlog::info("bench live: {:>8.3f} s  {}", sec, stage);
     });
   }
   /// Ends the session (as SIGINT would) and returns the per-stream counters.
@@ -139,9 +143,9 @@ class Subscriber {
 
 /// One synthetic Gen 2 headset: paced at 1× on the wall clock, looking at a box 2 m ahead, one
 /// `event` per second about it. Records when each event was sent.
-void gen2_headset(const std::string& endpoint, const std::string& stream, double seconds, std::atomic<bool>& failed,
-                  std::map<std::string, TimeNs>& sent, std::mutex& sent_m, std::int64_t& could_not_send) {
-  zmq::context_t ctx(1);
+void gen2_headset(zmq::context_t& ctx, const std::string& endpoint, const std::string& stream, double seconds,
+                  double phase_s, std::atomic<bool>& failed, std::map<std::string, TimeNs>& sent, std::mutex& sent_m,
+                  std::int64_t& could_not_send) {
   zmq::socket_t sock(ctx, zmq::socket_type::push);
   sock.set(zmq::sockopt::sndhwm, 10000);
   sock.set(zmq::sockopt::linger, 2000);
@@ -159,7 +163,9 @@ void gen2_headset(const std::string& endpoint, const std::string& stream, double
   h.has_list = true;
   h.has = {"pose", "gaze", "hands", "event"};
   send(h);
-  const auto t0 = std::chrono::steady_clock::now();
+  // Independent headsets tick out of phase with each other.
+  const auto t0 = std::chrono::steady_clock::now() +
+                  std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(phase_s));
   const TimeNs dev0 = 1'000'000'000;
   const int ticks = static_cast<int>(seconds * 10);
   for (int k = 1; k <= ticks; ++k) {
@@ -200,9 +206,9 @@ struct Gen2Result {
   bool kept_up = false;
 };
 
-Gen2Result run_gen2(int n, double seconds, const std::string& work) {
+Gen2Result run_gen2(int n, double seconds, const std::string& work, bool profile) {
   const std::string listen = fmt::format("ipc://{}/in", work), publish = fmt::format("ipc://{}/out", work);
-  Receiver receiver(listen, publish, work + "/dataset");
+  Receiver receiver(listen, publish, work + "/dataset", profile);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   Subscriber sub(publish);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the PUB/SUB join
@@ -210,10 +216,14 @@ Gen2Result run_gen2(int n, double seconds, const std::string& work) {
   std::mutex sent_m;
   std::atomic<bool> failed{false};
   std::vector<std::int64_t> unsent(static_cast<std::size_t>(n), 0);
+  // The headsets share one ZeroMQ context (one I/O thread): real ones run elsewhere, and 64
+  // contexts would put 64 I/O threads on the receiver's cores.
+  zmq::context_t clients_ctx(1);
   std::vector<std::thread> clients;
   for (int i = 0; i < n; ++i)
     clients.emplace_back([&, i] {
-      gen2_headset(listen, fmt::format("gen2-{:03d}", i), seconds, failed, sent, sent_m, unsent[static_cast<std::size_t>(i)]);
+      gen2_headset(clients_ctx, listen, fmt::format("gen2-{:03d}", i), seconds, 0.1 * i / n, failed, sent, sent_m,
+                   unsent[static_cast<std::size_t>(i)]);
     });
   for (auto& t : clients) t.join();
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -271,6 +281,7 @@ void add_bench_live(CLI::App& bench, int& rc) {
     std::vector<int> capacity = {64, 128, 192, 256};
     double seconds = 20, capacity_seconds = 10, recording_s = 60;
     std::string work = "runs/bench-live", json_out;
+    bool profile = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--streams", o->streams, "(a): concurrent Gen 2-rate streams")->delimiter(',')->capture_default_str();
@@ -282,6 +293,7 @@ void add_bench_live(CLI::App& bench, int& rc) {
       ->capture_default_str();
   cmd->add_option("--work", o->work, "scratch folder")->capture_default_str();
   cmd->add_option("--json", o->json_out, "also write the figures as JSON");
+  cmd->add_flag("--profile", o->profile, "log the receiver's seconds of work per node after each session");
   cmd->callback([o, &rc] {
     try {
       fs::create_directories(o->work);
@@ -293,7 +305,7 @@ void add_bench_live(CLI::App& bench, int& rc) {
       // (a)
       for (int n : o->streams) {
         spdlog::info("bench live (a): {} Gen 2-rate streams for {} s", n, o->seconds);
-        Gen2Result r = run_gen2(n, o->seconds, work);
+        Gen2Result r = run_gen2(n, o->seconds, work, o->profile);
         table += row(fmt::format("(a) {} streams: event received → prime published", n), r.internal);
         table += row(fmt::format("(a) {} streams: event sent → prime at a subscriber", n), r.end_to_end);
         out["a"].push_back({{"streams", n}, {"received_to_published_ms", to_json(r.internal)},
@@ -311,7 +323,7 @@ void add_bench_live(CLI::App& bench, int& rc) {
         so.out_dir = work + "/recording";
         sim::write_scenario(so);
         const std::string listen = fmt::format("ipc://{}/in", work), publish = fmt::format("ipc://{}/out", work);
-        Receiver receiver(listen, publish, work + "/dataset-b");
+        Receiver receiver(listen, publish, work + "/dataset-b", o->profile);
         std::this_thread::sleep_for(std::chrono::milliseconds(300));
         Subscriber sub(publish);
         std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -358,7 +370,7 @@ void add_bench_live(CLI::App& bench, int& rc) {
       int kept = 0;
       for (int n : o->capacity) {
         spdlog::info("bench live (c): {} Gen 2-rate streams for {} s", n, o->capacity_seconds);
-        Gen2Result r = run_gen2(n, o->capacity_seconds, work);
+        Gen2Result r = run_gen2(n, o->capacity_seconds, work, o->profile);
         out["c"].push_back({{"streams", n}, {"kept_up", r.kept_up}, {"sent_to_subscriber_ms", to_json(r.end_to_end)},
                             {"overflows", r.overflows}, {"could_not_send", r.could_not_send},
                             {"answered", r.primes}, {"events", r.events_sent}});

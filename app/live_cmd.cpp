@@ -41,7 +41,7 @@ GraphSpec live_graph(const LiveArgs& a) {
   g.nodes.push_back({"gaze_projector", {}});
   // The event source follows what each stream has: objects -> in_hand_detector; hands or body
   // without objects -> reach_detector; a client that declares `event` -> its own events (both
-  // detectors stay silent on it).
+  // detectors stay silent on it: their StreamInfo rules).
   g.nodes.push_back({"in_hand_detector", {}});
   g.nodes.push_back({"reach_detector", {}});
   Params prime;
@@ -52,20 +52,23 @@ GraphSpec live_graph(const LiveArgs& a) {
   cut.set("min_movement_m", num(a.min_movement_m));
   g.nodes.push_back({"sequence_cutter", cut});
   g.nodes.push_back({"feature_encoder", {}});
+  // The publisher comes before the generator, so sequences are published the moment they are cut;
+  // generated motion goes to OUT/generated (the predictions folder `evaluate --pred` reads).
+  if (!a.publish.empty() || !a.jsonl.empty()) {
+    Params pub;
+    if (!a.publish.empty()) pub.set("publish", a.publish);
+    if (!a.jsonl.empty()) pub.set("jsonl", a.jsonl);
+    g.nodes.push_back({"live_publisher", pub});
+  }
   if (!a.checkpoint.empty()) {
     Params gen;
+    gen.set("out", (std::filesystem::path(a.out) / "generated").string());
     gen.set("checkpoint", a.checkpoint);
     gen.set("split", "all");
     gen.set("device", a.device);
     if (!a.condition.empty()) gen.set("condition", a.condition);
     if (a.dno_iters > 0) gen.set("dno_iters", fmt::format("{}", a.dno_iters));
     g.nodes.push_back({"generator", gen});
-  }
-  if (!a.publish.empty() || !a.jsonl.empty()) {
-    Params pub;
-    if (!a.publish.empty()) pub.set("publish", a.publish);
-    if (!a.jsonl.empty()) pub.set("jsonl", a.jsonl);
-    g.nodes.push_back({"live_publisher", pub});
   }
   Params w;
   w.set("out", a.out);
@@ -96,7 +99,7 @@ void add_live(CLI::App& app, int& rc) {
   cmd->add_option("--window-s", a->window_s, "prime window w")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--near-miss-m", a->near_miss_m, "near-miss distance")->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--min-movement-m", a->min_movement_m, "sequence movement filter")->capture_default_str()
+  cmd->add_option("--min-movement", a->min_movement_m, "movement filter in metres (as curate)")->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--index-every", a->index_every, "rewrite index.json after this many new sequences")
       ->capture_default_str()->check(CLI::PositiveNumber);

@@ -8,7 +8,7 @@ namespace pr::cli {
 
 struct LiveArgs {
   std::string listen, out, publish, jsonl, checkpoint, condition, device = "cpu";
-  double idle_s = 10, progress_s = 5, duration_s = 0, window_s = 10, near_miss_m = 0.05, min_movement_m = 0.1;
+  double idle_s = 10, progress_s = 5, duration_s = 0, window_s = 10, near_miss_m = 0.05, min_movement_m = 0.20;
   double index_interval_s = 5;
   int index_every = 20, threads = 0, stop_after = 0, dno_iters = 0, queue = 4096;
   unsigned split_seed = 0;
@@ -21,7 +21,8 @@ struct LiveArgs {
 int live_threads(int requested);
 
 /// live_source ! gaze_projector ! in_hand_detector ! reach_detector ! prime_detector !
-/// sequence_cutter ! feature_encoder [! generator] [! live_publisher] ! dataset_writer live=true
+/// sequence_cutter ! feature_encoder [! live_publisher] [! generator out=OUT/generated] !
+/// dataset_writer live=true
 GraphSpec live_graph(const LiveArgs& a);
 
 }  // namespace pr::cli

@@ -6,7 +6,7 @@ python3-msgpack). It sends what `primereach replay --format mps FOLDER` sends â€
 the same values bit for bit, the same batches, the same seq numbers â€” so a test can check that the
 two are curated alike:
 
-    primereach live --bind tcp://*:5555 ... &
+    primereach live --listen tcp://*:5555 ... &
     examples/live_client_mps.py ../shared/data/aria/mps_sample --to tcp://127.0.0.1:5555 --speed 4
 
 What it reads, exactly as nodes/mps_reader.cpp and nodes/readers/aria_csv.cpp read it:

@@ -51,9 +51,10 @@
 // does what offline mode does (a second Sequence with an id is an error and skipped). A second
 // live writer on an `out` in use fails (journal.jsonl is flock'ed); an `out` holding an offline
 // dataset (index.json without journal.jsonl) is a configuration error.
-// For the same input in one uninterrupted session, every file equals the offline one, index.json
-// included; after a restart that replays the input, too, but for Mean/Std. What legitimately
-// differs: (1) live keeps one "recordings" entry per (dataset, recording): a recording on two
+// For the same input of one stream in one uninterrupted session, every file equals the offline
+// one, index.json included; after a restart that replays the input, too, but for Mean/Std. With
+// several streams, the order of "recordings", of discarded.csv's rows and the last digit of
+// stats.json's means follow the arrival order. What legitimately differs: (1) live keeps one "recordings" entry per (dataset, recording): a recording on two
 // streams of one session is one entry whose counters add up (offline: one entry per stream), and a
 // recording that comes again after a restart maps onto its earlier entry; (2) after a restart,
 // Mean/Std of the earlier sessions' sequences come from their float32 features/*.npy, so they can

@@ -217,6 +217,7 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
       const auto* info = in.get<StreamInfo>();
       s.use_body = hands_mode_ == "body" || (hands_mode_ == "auto" && info->has_body);
       s.hands_possible = s.use_body ? info->has_body : info->has_hands;
+      s.silent = info->has_events;  // a stream that brings its own events (live `has`) decides itself
       out.emit(in);
       return;
     }
@@ -229,6 +230,7 @@ void InHandDetector::process(const Envelope& in, Emitter& out) {
     case MsgType::kObjectState: {
       State& s = streams_[sid];
       out.emit(in);
+      if (s.silent) return;
       for (const auto& o : in.get<ObjectStateBatch>()->samples) {
         auto info = s.infos.find(o.uid);
         if (info != s.infos.end() && !info->second.is_dynamic) continue;  // static objects never move

@@ -3,7 +3,8 @@
 //
 // Input:  ObjectInfoBatch (boxes), ObjectStateBatch, BodyBatch (wrists 20/21) or world HandBatch
 //         (wrists and palms); everything is forwarded unchanged.
-// Output: EventBatch (source "in_hand") as soon as each event is decided.
+// Output: EventBatch (source "in_hand") as soon as each event is decided; none on a stream whose
+//         StreamInfo has events of its own (a live client that declares `event`).
 //
 // Near: a frame of a dynamic object is near when a hand point lies within hand_threshold_m of the
 // object (its location, or its box with distance=box). In-hand segments are the maximal runs of
@@ -84,6 +85,7 @@ class InHandDetector : public Node {
     TimeNs hand_watermark = kNoTime;
     TimeNs object_watermark = kNoTime;  // newest object sample seen
     bool hands_possible = true;
+    bool silent = false;  // the stream's StreamInfo has events of its own
     std::int64_t picks = 0, puts = 0, starts_not_picks = 0, stops_not_puts = 0, same_frame_rows = 0;
     std::size_t max_frames_held = 0;  // memory bound check: frames kept for one object
   };

@@ -62,7 +62,8 @@ void LivePublisher::send(const std::string& type, nlohmann::ordered_json& item) 
     }
   }
   if (jsonl_) {
-    const std::string line = item.dump() + "\n";
+    // Strings from files or clients that are not UTF-8 are replaced, not fatal.
+    const std::string line = item.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n";
     if (std::fwrite(line.data(), 1, line.size(), jsonl_) != line.size() || std::fflush(jsonl_) != 0)
       spdlog::error("live_publisher: cannot write {} ({})", jsonl_path_, std::strerror(errno));
   }

@@ -143,7 +143,7 @@ std::map<std::string, LiveSource::Counts> LiveSource::counts() const {
 
 void LiveSource::run() {
   const auto t0 = std::chrono::steady_clock::now();
-  auto last_progress = t0;
+  auto last_progress = t0, last_summary = t0;
   for (;;) {
     {
       std::lock_guard<std::mutex> lock(m_);
@@ -191,6 +191,11 @@ void LiveSource::run() {
       progress(false);
       last_progress = now;
     }
+    // The counters file is kept current, so a killed session leaves its counters too.
+    if (!counters_file_.empty() && std::chrono::duration<double>(now - last_summary).count() >= 10) {
+      write_summary(false);
+      last_summary = now;
+    }
   }
   {
     std::lock_guard<std::mutex> lock(m_);
@@ -198,7 +203,7 @@ void LiveSource::run() {
       if (st.session.open) close_session(id, st, wall_now_ns(), false);
   }
   if (progress_s_ > 0) progress(true);
-  write_summary();
+  write_summary(true);
   std::lock_guard<std::mutex> lock(m_);
   done_ = true;
   cv_.notify_all();
@@ -429,7 +434,7 @@ void LiveSource::progress(bool last) {
   std::fflush(stderr);
 }
 
-void LiveSource::write_summary() {
+void LiveSource::write_summary(bool log_table) {
   auto all = counts();
   nlohmann::json j;
   j["endpoint"] = bound_;
@@ -448,7 +453,7 @@ void LiveSource::write_summary() {
     table += fmt::format("{} | {} | {} | {} | {} | {} | {} | {}\n", id, c.sessions, c.messages, samples, c.seq_gaps,
                          late, malformed, c.overflows);
   }
-  spdlog::info("live_source: per-stream counters\n{}", table);
+  if (log_table) spdlog::info("live_source: per-stream counters\n{}", table);
   if (counters_file_.empty()) return;
   try {
     write_file_atomic(counters_file_, j.dump(2) + "\n");

@@ -21,7 +21,8 @@
 //   unknown_type, bad_version, bad_stream, bad_value; a message without a usable stream id is
 //   counted under "(unidentified)"), and sample batches dropped because the graph fell behind
 //   (overflows: more than `queue` envelopes waiting). Control messages are never dropped.
-// At the end the per-stream totals are logged as a table and, with counters=FILE, written as JSON.
+// At the end the per-stream totals are logged as a table; with counters=FILE they are also written
+// as JSON (atomically), every 10 s during the session and at its end.
 //
 // Parameters: listen (required: tcp://*:5560, ipc:///tmp/pr-live), idle_s = 10, queue = 4096,
 //   max_message_mb = 16, counters = (file), progress_s = 0 (periodic line: streams, rates, drops,
@@ -29,8 +30,9 @@
 //   many sessions have ended and none is open; 0 = never)
 // Example: primereach run "live_source listen=tcp://*:5560 ! gaze_projector ! reach_detector !
 //          prime_detector ! event_log"
-// Deviations from the spec: none known. A message over 4 × max_message_mb is refused by ZeroMQ
-// itself (the connection is dropped), so memory stays bounded; up to that it is counted.
+// Deviation from the spec: a message over 4 × max_message_mb (64 MiB by default) is refused by
+// ZeroMQ itself, which drops the client's connection (it reconnects), so it is neither received
+// nor counted; that keeps memory bounded. Up to there an oversized message is counted.
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -99,7 +101,7 @@ class LiveSource : public Source {
   /// Adds an envelope for the graph; sample batches are dropped (and counted) when the queue is full.
   void push(Envelope e, StreamState& st, bool droppable);
   void progress(bool last);
-  void write_summary();
+  void write_summary(bool log_table);
 
   std::string listen_;
   double idle_s_;

@@ -12,6 +12,20 @@ namespace {
 
 // ---------------------------------------------------------------- reading
 
+/// Strings travel on as JSON (index.json, the live output): they must be UTF-8.
+bool valid_utf8(std::string_view s) {
+  std::size_t i = 0;
+  while (i < s.size()) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    int n = c < 0x80 ? 0 : (c >> 5) == 0x6 ? 1 : (c >> 4) == 0xe ? 2 : (c >> 3) == 0x1e ? 3 : -1;
+    if (n < 0 || i + static_cast<std::size_t>(n) >= s.size()) return false;  // bad lead byte or cut short
+    for (int k = 1; k <= n; ++k)
+      if ((static_cast<unsigned char>(s[i + k]) >> 6) != 0x2) return false;
+    i += static_cast<std::size_t>(n) + 1;
+  }
+  return true;
+}
+
 /// The map of one message, with typed accessors that throw Malformed naming the key.
 class Fields {
  public:
@@ -68,7 +82,9 @@ class Fields {
 
   std::string str(std::string_view key, const msgpack::object& o) const {
     if (o.type != msgpack::type::STR) fail("wrong_type", fmt::format("'{}' must be a string", key));
-    return std::string(o.via.str.ptr, o.via.str.size);
+    std::string s(o.via.str.ptr, o.via.str.size);
+    if (!valid_utf8(s)) fail("bad_value", fmt::format("'{}' is not valid UTF-8", key));
+    return s;
   }
   std::string str(std::string_view key) const { return str(key, need(key)); }
 

@@ -172,6 +172,13 @@ TEST(LiveProtocol, EachMalformedKindIsRecognised) {
   EXPECT_EQ(kind_of(gaze_with(good, 3, "s", 2)), "bad_version");
   EXPECT_EQ(kind_of(gaze_with(good, 3, "bad stream/id")), "bad_stream");
   EXPECT_EQ(kind_of(gaze_with(good, 3, std::string(129, 'a'))), "bad_stream");
+  {
+    Hello h;
+    h.device = "caf\xc3";  // a UTF-8 sequence cut short: it could not go into JSON
+    EXPECT_EQ(kind_of(encode({"s", 0, h})), "bad_value");
+    h.device = "caf\xc3\xa9";
+    EXPECT_EQ(kind_of(encode({"s", 0, h})), "ok");
+  }
   EXPECT_EQ(kind_of(gaze_with([](Packer& pk) {
               pk.pack("t_ns"); pk.pack(std::vector<std::int64_t>{2, 1});  // decreasing
               pk.pack("yaw_rad"); pk.pack(std::vector<double>{0.1, 0.2});
