@@ -66,6 +66,14 @@ int main(int argc, char** argv) {
   pr::cli::add_evaluate(app, rc);
   pr::cli::add_replay(app, rc);
   pr::cli::add_live(app, rc);
+  // Served by primereach-model (main hands them over before parsing); listed so --help shows them.
+  app.add_subcommand("train", "train the diffusion model: text pretraining, fine-tuning with conditions (primereach-model)")
+      ->allow_extras();
+  app.add_subcommand("generate", "generate the test split of a curated dataset from a checkpoint (primereach-model)")
+      ->allow_extras();
+  auto* bench = app.get_subcommand("bench");
+  bench->add_subcommand("model", "denoiser speed: forward, guided sample, DNO iteration (primereach-model)")->allow_extras();
+  bench->add_subcommand("features", "joints <-> features throughput (primereach-model)")->allow_extras();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
