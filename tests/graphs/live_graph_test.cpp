@@ -311,6 +311,33 @@ TEST(LiveGraph, AClientThatStartsBeforeTheReceiverWorksOnceItIsUp) {
   EXPECT_EQ(decisions(read_jsonl(run.dir + "/offline.jsonl")), decisions(read_jsonl(run.jsonl)));
 }
 
+TEST(LiveGraph, LiveSourceWorksInAGraphLine) {
+  // A user's own live graph: Gen 2-like streams (no objects) through the reach detector.
+  LiveRun run("line");
+  auto recs = recordings("live-a", 1, 40);
+  const std::string log = run.dir + "/events.jsonl";
+  Process receiver(fmt::format("run \"live_source listen={} stop_after=1 ! gaze_projector ! reach_detector ! "
+                               "prime_detector ! event_log file={} kinds=event,prime,discard\"",
+                               run.ep, log),
+                   run.dir + "/live.log");
+  Process client(fmt::format("replay --format adt {} --to {} --speed 20 --profile gen2", recs[0], run.ep),
+                 run.dir + "/replay.log");
+  ASSERT_EQ(client.wait(120), 0) << test::read_text(run.dir + "/replay.log");
+  ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
+  auto lines = read_jsonl(log);
+  std::size_t events = 0, answers = 0;
+  for (const auto& j : lines) {
+    if (j["kind"] == "event") {
+      ++events;
+      EXPECT_EQ(j["source"], "reach");
+    } else {
+      ++answers;
+    }
+  }
+  EXPECT_GT(events, 0u);
+  EXPECT_EQ(answers, events);  // every event answered: a prime or a discard
+}
+
 TEST(LiveGraph, SigtermEndsTheSessionCleanly) {
   LiveRun run("sigterm");
   auto recs = recordings("live-a", 1, 40);
