@@ -31,6 +31,7 @@
 #include "graphs/registry.hpp"
 #include "graphs/runner.hpp"
 #include "nodes/live/replay.hpp"
+#include "nodes/live/wall_clock.hpp"
 #include "nodes/live_source.hpp"
 #include "nodes/sim/scenario.hpp"
 
@@ -41,10 +42,6 @@ namespace pr::cli {
 
 namespace {
 
-TimeNs wall_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 struct Stats {
   std::size_t n = 0;
@@ -117,7 +114,7 @@ class Subscriber {
         zmq::message_t topic, body;
         if (!sock_.recv(topic, zmq::recv_flags::none)) continue;
         if (!topic.more() || !sock_.recv(body, zmq::recv_flags::none)) continue;
-        const TimeNs now = wall_ns();
+        const TimeNs now = live::wall_clock_ns();
         json j = json::from_msgpack(static_cast<const std::uint8_t*>(body.data()),
                                     static_cast<const std::uint8_t*>(body.data()) + body.size());
         j["recv_ns"] = now;
@@ -188,7 +185,7 @@ void gen2_headset(zmq::context_t& ctx, const std::string& endpoint, const std::s
       e.object = "box";
       e.key = fmt::format("e{}", k);
       e.target = Target::box({-0.1, -0.1, 1.9}, {0.1, 0.1, 2.1});
-      const TimeNs now = wall_ns();
+      const TimeNs now = live::wall_clock_ns();
       send(e);
       std::lock_guard<std::mutex> lock(sent_m);
       sent[stream + "/" + e.key] = now;
@@ -268,7 +265,7 @@ void replay_logged(live::RecordingOpener open, const std::string& stream, const 
                                            std::chrono::duration<double>(m.pace_s / o.speed)));
     const std::string bytes = live::encode(m.msg);
     sock.send(zmq::buffer(bytes), zmq::send_flags::dontwait);
-    if (m.t_last != kNoTime) log.sent.push_back({m.t_last, wall_ns()});
+    if (m.t_last != kNoTime) log.sent.push_back({m.t_last, live::wall_clock_ns()});
   }
 }
 

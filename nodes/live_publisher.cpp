@@ -7,16 +7,13 @@
 #include <spdlog/spdlog.h>
 #include <zmq.hpp>
 
+#include "nodes/live/wall_clock.hpp"
 #include "nodes/pipeline.hpp"
 
 namespace pr {
 
 namespace {
 
-TimeNs wall_now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 nlohmann::ordered_json vec(const Vec3& v) { return nlohmann::ordered_json::array({v.x(), v.y(), v.z()}); }
 
@@ -51,7 +48,7 @@ LivePublisher::~LivePublisher() {
 }
 
 void LivePublisher::send(const std::string& type, nlohmann::ordered_json& item) {
-  item["wall_out_ns"] = wall_now_ns();
+  item["wall_out_ns"] = live::wall_clock_ns();
   if (pub_) {
     const std::vector<std::uint8_t> body = nlohmann::ordered_json::to_msgpack(item);
     try {
@@ -71,7 +68,7 @@ void LivePublisher::send(const std::string& type, nlohmann::ordered_json& item) 
 
 void LivePublisher::process(const Envelope& in, Emitter& out) {
   const StreamId sid = in.header.stream;
-  const TimeNs wall_in = in.header.t_emit != 0 ? in.header.t_emit : wall_now_ns();
+  const TimeNs wall_in = in.header.t_emit != 0 ? in.header.t_emit : live::wall_clock_ns();
   auto base = [&](const char* type, const Event& e) {
     const StreamNames& s = streams_[sid];
     nlohmann::ordered_json j = {{"type", type},

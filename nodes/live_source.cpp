@@ -10,6 +10,7 @@
 
 #include "nodes/algo/aria.hpp"
 #include "nodes/io/atomic_file.hpp"
+#include "nodes/live/wall_clock.hpp"
 
 namespace pr {
 
@@ -20,10 +21,6 @@ static_assert(std::atomic<bool>::is_always_lock_free);
 
 const char* kUnidentified = "(unidentified)";
 
-TimeNs wall_now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 /// The stream id and seq of a message that failed later checks, if its map has them.
 std::pair<std::string, long long> identify(std::string_view bytes) {
@@ -162,7 +159,7 @@ void LiveSource::run() {
       continue;
     }
     if (got) {
-      const TimeNs wall_in = wall_now_ns();
+      const TimeNs wall_in = live::wall_clock_ns();
       bool multi = msg.more();
       std::string bytes(static_cast<const char*>(msg.data()), msg.size());
       while (msg.more()) {  // the rest of a multi-frame message goes with it
@@ -179,7 +176,7 @@ void LiveSource::run() {
       for (auto& [id, st] : streams_)
         if (st.session.open && std::chrono::duration<double>(t - st.session.last_message).count() > idle_s_) {
           spdlog::warn("live_source: stream {} sent nothing for {} s; ended", id, idle_s_);
-          close_session(id, st, wall_now_ns(), true);
+          close_session(id, st, live::wall_clock_ns(), true);
         }
       if (stop_after_ > 0 && sessions_ended_ >= stop_after_) {
         bool any_open = false;
@@ -200,7 +197,7 @@ void LiveSource::run() {
   {
     std::lock_guard<std::mutex> lock(m_);
     for (auto& [id, st] : streams_)
-      if (st.session.open) close_session(id, st, wall_now_ns(), false);
+      if (st.session.open) close_session(id, st, live::wall_clock_ns(), false);
   }
   if (progress_s_ > 0) progress(true);
   write_summary(true);
@@ -419,7 +416,7 @@ void LiveSource::progress(bool last) {
     std::int64_t late = 0, malformed = unidentified_.messages;
     for (const auto& [k, v] : all.late) late += v;
     for (const auto& [k, v] : all.malformed) malformed += v;
-    const double lag_ms = queue_.empty() ? 0.0 : (wall_now_ns() - queue_.front().header.t_emit) * 1e-6;
+    const double lag_ms = queue_.empty() ? 0.0 : (live::wall_clock_ns() - queue_.front().header.t_emit) * 1e-6;
     line = fmt::format("live: {} streams open, {} ended; {:.0f} msg/s, {:.0f} samples/s; drops: {} seq gaps, {} late, "
                        "{} malformed, {} overflows; lag {} queued, {:.0f} ms",
                        open, sessions_ended_, (messages_total_ - prev_messages_) / dt,
