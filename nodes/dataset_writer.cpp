@@ -282,17 +282,12 @@ std::vector<std::string> DatasetWriter::write_sequence_files(const Sequence& s) 
 void DatasetWriter::add_stats(const std::string& dataset, const std::string& recording, const SequenceStats& st,
                               bool has_motion) {
   for (const std::string& key : {dataset, std::string("all")}) {
+    // Counts only: the means are summed in id order by write_index, so they do not depend on the
+    // order in which streams delivered their sequences (a merge of shards gives the same bits).
     DatasetStats& d = stats_[key];
     ++d.sequences;
     ++d.per_recording[dataset + "/" + recording];
-    d.gap.add(st.prime_gap_s);
-    if (has_motion) {
-      d.duration.add(st.duration_s);
-      d.body.add(st.body_movement_m);
-      d.hand.add(st.hand_movement_m);
-    } else {
-      ++d.no_motion;
-    }
+    if (!has_motion) ++d.no_motion;
   }
 }
 
@@ -393,10 +388,8 @@ void DatasetWriter::process(const Envelope& in, Emitter&) {
         const std::string text = line.dump() + "\n";
         discard_lines_.emplace_back(append_journal(text), text.size());
       } else {
-        put(discarded_csv_,
-            discard_row(r.dataset, r.recording, d->event.key, action, d->event.t_event, d->stage, d->reason,
-                        d->event.window_start),
-            staging_);
+        discard_rows_.push_back(discard_row(r.dataset, r.recording, d->event.key, action, d->event.t_event, d->stage,
+                                            d->reason, d->event.window_start));
       }
       count_discard(r.dataset, d->reason);
       break;
@@ -466,15 +459,33 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
                         seed_, json(train_fraction_).dump(), layout.dump()));
   std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
   if (spill_) std::fflush(spill_);
+  for (auto& [ds, d] : stats_) d.duration = d.gap = d.body = d.hand = Running{};
   for (std::size_t i = 0; i < metas_.size(); ++i) {
     const Meta& m = metas_[i];
     json j = json::parse(read_line_at(m.offset, m.length));
     if (live_) j.erase("type");
+    for (const std::string& key : {j.at("dataset").get<std::string>(), std::string("all")}) {
+      DatasetStats& d = stats_[key];
+      d.gap.add(j.at("prime_gap_s").get<double>());
+      if (j.at("has_motion").get<bool>()) {
+        d.duration.add(j.at("duration_s").get<double>());
+        d.body.add(j.at("body_movement_m").get<double>());
+        d.hand.add(j.at("hand_movement_m").get<double>());
+      }
+    }
     j["split"] = side_of(split, m.dataset, m.recording);
     idx.write(j.dump() + (i + 1 < metas_.size() ? ",\n" : "\n"));
   }
+  // Recordings by (dataset, recording), whatever order the streams came in (a stable sort keeps
+  // two streams of one recording in stream order).
+  std::vector<const RecordingInfo*> ordered;
+  for (const auto& [key, r] : recordings_) ordered.push_back(&r);
+  std::stable_sort(ordered.begin(), ordered.end(), [](const RecordingInfo* a, const RecordingInfo* b) {
+    return std::tie(a->dataset, a->recording) < std::tie(b->dataset, b->recording);
+  });
   json recs = json::array();
-  for (const auto& [key, r] : recordings_) {
+  for (const RecordingInfo* rp : ordered) {
+    const RecordingInfo& r = *rp;
     json c = json::object();
     for (const auto& [k, v] : r.counters) c[k] = v;
     recs.push_back({{"dataset", r.dataset}, {"recording", r.recording}, {"source", r.source},
@@ -556,17 +567,20 @@ void DatasetWriter::write_outputs() {
                               .dump(1) + "\n");
   }
 
-  // Live: discarded.csv from the journal's discard lines, in journal (arrival) order.
+  // Live: discarded.csv from the journal's discard lines, sorted as offline.
   if (live_) {
     AtomicStream csv((fs::path(dir_) / "discarded.csv").string());
     csv.write(kDiscardedHeader);
+    std::vector<std::string> rows;
     for (const auto& [offset, length] : discard_lines_) {
       const json d = json::parse(read_line_at(offset, length));
       const TimeNs ws = d.at("window_start_ns").is_null() ? kNoTime : d.at("window_start_ns").get<TimeNs>();
       auto str = [&](const char* k) { return d.at(k).get<std::string>(); };
-      csv.write(discard_row(str("dataset"), str("recording"), str("key"), str("action"), d.at("t_event_ns").get<TimeNs>(),
-                            str("stage"), str("reason"), ws));
+      rows.push_back(discard_row(str("dataset"), str("recording"), str("key"), str("action"),
+                                 d.at("t_event_ns").get<TimeNs>(), str("stage"), str("reason"), ws));
     }
+    std::sort(rows.begin(), rows.end());
+    for (const auto& r : rows) csv.write(r);
     csv.commit();
   }
 }
@@ -587,6 +601,9 @@ void DatasetWriter::finish(Emitter&) {
   std::fclose(spill_);
   spill_ = nullptr;
   fs::remove(fs::path(staging_) / ".index-entries.jsonl");
+  // Rows sorted (dataset, recording, key, ...), so the file does not depend on arrival order.
+  std::sort(discard_rows_.begin(), discard_rows_.end());
+  for (const auto& r : discard_rows_) put(discarded_csv_, r, staging_);
   if (std::fclose(discarded_csv_) != 0) throw std::runtime_error(staging_ + "/discarded.csv: close failed");
   discarded_csv_ = nullptr;
   replace_folder(staging_, out_);

@@ -14,8 +14,12 @@
 //   Mean.npy, Std.npy  (263,) float32 over the train split's features (Std group-averaged), and
 //                      mean_std.json (which split, how many rows)
 //   discarded.csv      one row per dropped event: dataset,recording,key,action,t_event_s,stage,reason,
-//                      window_start_s (the prime window's start, empty before the prime detector)
-//   stats.json         the paper's Table 1 per dataset (mean ± std), also printed
+//                      window_start_s (the prime window's start, empty before the prime detector);
+//                      rows sorted as text
+//   stats.json         the paper's Table 1 per dataset (mean ± std, summed in sequence-id order),
+//                      also printed
+// Nothing depends on the order in which streams arrive: sequences and their statistics go by id,
+// "recordings" by (dataset, recording), discarded.csv rows as sorted text, Mean/Std by recording.
 // Splits: per dataset, recordings sorted by id, shuffled with split_seed, the first
 // round(train_fraction·n) are train; every sequence takes its recording's side.
 //
@@ -52,13 +56,12 @@
 // live writer on an `out` in use fails (journal.jsonl is flock'ed); an `out` holding an offline
 // dataset (index.json without journal.jsonl) is a configuration error.
 // For the same input of one stream in one uninterrupted session, every file equals the offline
-// one, index.json included; after a restart that replays the input, too, but for Mean/Std. With
-// several streams, the order of "recordings", of discarded.csv's rows and the last digit of
-// stats.json's means follow the arrival order. What legitimately differs: (1) live keeps one "recordings" entry per (dataset, recording): a recording on two
+// one, index.json included; after a restart that replays the input, too, but for Mean/Std. What
+// legitimately differs: (1) live keeps one "recordings" entry per (dataset, recording): a recording on two
 // streams of one session is one entry whose counters add up (offline: one entry per stream), and a
 // recording that comes again after a restart maps onto its earlier entry; (2) after a restart,
 // Mean/Std of the earlier sessions' sequences come from their float32 features/*.npy, so they can
-// differ from offline in the last float32 bit; (3) "recordings" lists earlier sessions' first.
+// differ from offline in the last float32 bit.
 // Between rewrites, index.json lags the journal; splits may change while recordings are added.
 // Memory holds metadata only (ids, journal offsets, per-recording feature sums), never features.
 // finish() logs this session's sequences written, duplicates skipped and index rewrites.
@@ -183,6 +186,7 @@ class DatasetWriter : public Node {
   std::map<std::string, std::int64_t> discarded_;
   std::map<std::string, std::map<std::string, std::int64_t>> discarded_by_dataset_;
   std::FILE* discarded_csv_ = nullptr;
+  std::vector<std::string> discard_rows_;  // offline: sorted and written at finish
   std::map<RecKey, RecordingInfo> recordings_;
   std::vector<ErrorReport> errors_;
   std::int64_t error_count_ = 0;
