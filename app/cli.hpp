@@ -22,7 +22,8 @@ void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);
 void add_replay(CLI::App& app, int& rc);
-void add_live(CLI::App& app, int& rc);  // also in primereach-model (with --checkpoint)
+void add_live(CLI::App& app, int& rc);
+void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cmds.cpp)  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.
 struct Prediction {

@@ -14,6 +14,9 @@
 
 namespace pr::cli {
 
+/// curate --shard I/N (app/shard_cmds.cpp).
+int curate_shard(const CurateOptions& o, const std::string& shard, const std::string& manifest, const RunOptions& run);
+
 std::string default_data_dir() {
   if (const char* d = std::getenv("PRIMEREACH_DATA")) return d;
   return "../shared/data";
@@ -25,6 +28,8 @@ void add_curate(CLI::App& app, int& rc) {
   auto threads = std::make_shared<int>(0);
   auto print_graph = std::make_shared<bool>(false);
   auto sequential = std::make_shared<bool>(false);
+  auto shard = std::make_shared<std::string>();
+  auto manifest = std::make_shared<std::string>();
   cmd->add_option("--format", o->format, "adt | hot3d | mps | hdepic | bvh")
       ->check(CLI::IsMember({"adt", "hot3d", "mps", "hdepic", "bvh"}));
   cmd->add_option("paths", o->paths, "recording folders / files");
@@ -43,8 +48,21 @@ void add_curate(CLI::App& app, int& rc) {
   cmd->add_option("--threads", *threads, "worker threads (0 = all cores)");
   cmd->add_flag("--sequential", *sequential, "run on one thread without the flow graph");
   cmd->add_flag("--print-graph", *print_graph, "print the graph line and exit");
-  cmd->callback([o, threads, print_graph, sequential, &rc] {
+  cmd->add_option("--shard", *shard,
+                  "I/N: curate only shard I of N (0-based) into --out SHARD_DIR, one atomic unit per recording; "
+                  "a rerun skips complete units; `merge` joins the shards");
+  cmd->add_option("--manifest", *manifest, "with --shard: the recordings of each shard (`primereach shards`), "
+                                           "instead of the stable hash of the recording id");
+  cmd->callback([o, threads, print_graph, sequential, shard, manifest, &rc] {
     try {
+      if (!shard->empty()) {
+        RunOptions opt;
+        opt.threads = *threads;
+        opt.sequential = *sequential;
+        rc = curate_shard(*o, *shard, *manifest, opt);
+        return;
+      }
+      if (!manifest->empty()) throw ConfigError("curate: --manifest goes with --shard");
       GraphSpec g = curation_graph(*o);
       if (*print_graph) {
         std::cout << g.to_line() << "\n";

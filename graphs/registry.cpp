@@ -157,7 +157,8 @@ Registry::Registry() {
             {{"out", "required — dataset folder"}, {"split_seed", "0"}, {"train_fraction", "0.7"}, {"print", "true"},
              {"live", "false — write into out as sequences complete (journal.jsonl); resumes on restart"},
              {"index_every", "20 — live: rewrite index.json after this many new sequences (0: off)"},
-             {"index_interval_s", "5 — live: ... or after this many seconds with changes (0: off)"}}},
+             {"index_interval_s", "5 — live: ... or after this many seconds with changes (0: off)"},
+             {"feature_stats", "false — also write feature_stats.json (exact per-recording accumulators, for merge)"}}},
            factory<DatasetWriter>());
   add_node({"metrics", "", "the paper's six metrics per sequence and dataset, tables (shared by all streams)",
             "StreamInfo, Sequence (canonical), GeneratedSequence", "everything (pass-through); on finish the results folder",

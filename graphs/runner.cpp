@@ -383,6 +383,15 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   b.parallel.push_back(std::move(r));
 }
 
+/// The recordings named in `only` (all when it is empty), in their order.
+std::vector<Recording> keep_only(std::vector<Recording> recs, const std::set<std::string>& only) {
+  if (only.empty()) return recs;
+  std::vector<Recording> kept;
+  for (auto& r : recs)
+    if (only.count(r.info.recording)) kept.push_back(std::move(r));
+  return kept;
+}
+
 /// Splits the node list at the first shared node: [0, split) per stream, [split, n) shared.
 std::size_t split_point(const std::vector<std::unique_ptr<Node>>& probe) {
   for (std::size_t i = 0; i < probe.size(); ++i)
@@ -438,7 +447,7 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
       count_in(e);
     }
   } else {
-    auto recs = reg.open(head.type, head.params);
+    auto recs = keep_only(reg.open(head.type, head.params), opt.only_recordings);
     n = static_cast<std::int64_t>(recs.size());
     Progress progress(c, n, opt.progress_interval_s);
     for (std::size_t r = 0; r < recs.size(); ++r) {
@@ -546,7 +555,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     else connect_tail(std::get<0>(unwrap->output_ports()));
     b->merges.push_back(std::move(unwrap));
   } else {
-    recs = reg.open(head.type, head.params);
+    recs = keep_only(reg.open(head.type, head.params), opt.only_recordings);
     b->streams = static_cast<std::int64_t>(recs.size());
     for (std::size_t r = 0; r < recs.size(); ++r) {
       MFNode* chain = make_chain(r == 0);

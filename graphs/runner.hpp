@@ -14,6 +14,7 @@
 #include <atomic>
 #include <cstdint>
 #include <map>
+#include <set>
 #include <memory>
 #include <string>
 
@@ -28,6 +29,8 @@ struct RunOptions {
   double progress_interval_s = 0; // > 0: progress on stderr (a bar on a terminal, else log lines)
   bool sequential = false;        // run on the calling thread without TBB (the "bare" runner)
   bool profile = false;           // time spent in each node and file stage (RunStats::profile)
+  /// Non-empty: only the recordings with these ids (StreamInfo::recording) run (one shard's unit).
+  std::set<std::string> only_recordings;
 };
 
 struct RunStats {

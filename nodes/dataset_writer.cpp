@@ -215,6 +215,7 @@ DatasetWriter::DatasetWriter(const Params& p)
       train_fraction_(p.real("train_fraction", 0.7)),
       print_(p.flag("print", true)),
       live_(p.flag("live", false)),
+      save_feature_stats_(p.flag("feature_stats", false)),
       index_every_(p.integer("index_every", 20)),
       index_interval_s_(p.real("index_interval_s", 5)) {
   if (train_fraction_ < 0 || train_fraction_ > 1) throw ConfigError("dataset_writer: train_fraction must be in [0, 1]");
@@ -499,8 +500,14 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
     for (const auto& [k, v] : m) d[k] = v;
     disc_ds[ds] = d;
   }
+  // Errors sorted too, so they do not depend on which stream reported first.
+  std::vector<const ErrorReport*> sorted_errors;
+  for (const auto& e : errors_) sorted_errors.push_back(&e);
+  std::sort(sorted_errors.begin(), sorted_errors.end(), [](const ErrorReport* a, const ErrorReport* b) {
+    return std::tie(a->where, a->node, a->message) < std::tie(b->where, b->node, b->message);
+  });
   json errs = json::array();
-  for (const auto& e : errors_) errs.push_back({{"node", e.node}, {"where", e.where}, {"message", e.message}});
+  for (const auto* e : sorted_errors) errs.push_back({{"node", e->node}, {"where", e->where}, {"message", e->message}});
   idx.write(fmt::format("],\n\"discarded\":{},\n\"discarded_by_dataset\":{},\n\"recordings\":{},\n\"error_count\":{},"
                         "\n\"errors\":{}\n}}\n",
                         disc.dump(), disc_ds.dump(), recs.dump(), error_count_, errs.dump()));
@@ -567,6 +574,13 @@ void DatasetWriter::write_outputs() {
                               .dump(1) + "\n");
   }
 
+  // The exact per-recording feature statistics, for a later merge of shards (merge_unit).
+  if (save_feature_stats_) {
+    json fsj = json::object();
+    for (const auto& [key, st] : feature_stats_) fsj[key] = {{"rows", st.rows()}, {"mean", st.mean()}, {"m2", st.m2()}};
+    write_file_atomic((fs::path(dir_) / "feature_stats.json").string(), fsj.dump() + "\n");
+  }
+
   // Live: discarded.csv from the journal's discard lines, sorted as offline.
   if (live_) {
     AtomicStream csv((fs::path(dir_) / "discarded.csv").string());
@@ -610,6 +624,66 @@ void DatasetWriter::finish(Emitter&) {
   finished_ = true;
   if (print_) std::cout << table_ << std::flush;
   spdlog::info("dataset_writer: {} sequences written to {}", metas_.size(), out_);
+}
+
+// ---- Merging curated units (primereach merge) ----------------------------------------------------
+
+void DatasetWriter::merge_unit(const std::string& unit) {
+  if (live_) throw ConfigError("dataset_writer: merge_unit works offline only");
+  ensure_staging();
+  const std::string index_path = (fs::path(unit) / "index.json").string();
+  std::ifstream in(index_path);
+  if (!in) throw std::runtime_error(index_path + ": cannot read");
+  const json index = json::parse(in);
+  // Sequences: their files as they are (byte copies), their entries without the unit's split.
+  for (json j : index.at("sequences")) {
+    const std::string id = j.at("id").get<std::string>();
+    if (ids_.count(id)) throw std::runtime_error(fmt::format("{}: sequence {} is already merged", unit, id));
+    ids_.emplace(id, false);
+    for (const char* kind : kSubfolders) {
+      if (!j.contains(kind)) continue;
+      const std::string rel = j.at(kind).get<std::string>();
+      fs::copy_file(fs::path(unit) / rel, fs::path(staging_) / rel, fs::copy_options::overwrite_existing);
+    }
+    j.erase("split");
+    const std::string line = j.dump() + "\n";
+    const std::string ds = j.at("dataset").get<std::string>(), rec = j.at("recording").get<std::string>();
+    put(spill_, line, staging_);
+    metas_.push_back({id, ds, rec, spill_size_, line.size()});
+    spill_size_ += line.size();
+    add_stats(ds, rec, SequenceStats{}, j.at("has_motion").get<bool>());
+  }
+  for (const auto& r : index.at("recordings")) {
+    RecordingInfo& info = recordings_[{0, next_merged_stream_++}];
+    info.dataset = r.at("dataset").get<std::string>();
+    info.recording = r.at("recording").get<std::string>();
+    info.source = r.at("source").get<std::string>();
+    info.ended = r.at("complete").get<bool>();
+    for (const auto& [k, v] : r.at("counters").items()) info.counters[k] = v.get<std::int64_t>();
+  }
+  for (const auto& e : index.at("errors"))
+    errors_.push_back({e.at("node").get<std::string>(), e.at("where").get<std::string>(),
+                       e.at("message").get<std::string>(), false});
+  error_count_ += index.at("error_count").get<std::int64_t>();
+  // Discards: rows as written, and counted by dataset and reason (the row's first and 7th fields).
+  const std::string csv_path = (fs::path(unit) / "discarded.csv").string();
+  std::ifstream csv(csv_path);
+  std::string row;
+  std::getline(csv, row);  // header
+  for (const auto& [ds, reasons] : index.at("discarded_by_dataset").items())
+    for (const auto& [reason, n] : reasons.items())
+      for (std::int64_t k = 0; k < n.get<std::int64_t>(); ++k) count_discard(ds, reason);
+  while (std::getline(csv, row)) discard_rows_.push_back(row + "\n");
+  // Feature statistics: the exact state the unit's run accumulated.
+  const std::string fs_path = (fs::path(unit) / "feature_stats.json").string();
+  if (fs::exists(fs_path)) {
+    std::ifstream f(fs_path);
+    const json states = json::parse(f);  // kept: items() of a temporary would dangle
+    for (const auto& [key, st] : states.items())
+      feature_stats_[key].merge(motion::FeatureStats::from_state(st.at("rows").get<std::size_t>(),
+                                                                 st.at("mean").get<std::vector<double>>(),
+                                                                 st.at("m2").get<std::vector<double>>()));
+  }
 }
 
 // ---- Live mode -------------------------------------------------------------------------------

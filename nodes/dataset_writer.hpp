@@ -68,7 +68,9 @@
 //
 // Parameters: out (required), split_seed = 0, train_fraction = 0.7, print = true,
 //             live = false, index_every = 20 (sequences; 0: off), index_interval_s = 5 (0: off);
-//             index_every and index_interval_s matter only when live.
+//             index_every and index_interval_s matter only when live; feature_stats = false (also
+//             write feature_stats.json: each recording's exact feature accumulators, which a merge
+//             of shards needs for Mean/Std with the same bits).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -101,6 +103,13 @@ class DatasetWriter : public Node {
   Placement placement() const override { return Placement::kShared; }
   void process(const Envelope& in, Emitter& out) override;
   void finish(Emitter& out) override;
+
+  /// Adds a finished dataset folder of its own (one shard's unit: one recording's curate, written
+  /// with feature_stats=true) as if its streams had run here: entries, files (copied), recordings,
+  /// discards, errors and the exact feature statistics. finish() then writes the merged dataset,
+  /// byte-identical to one run over all the units' recordings. Offline mode only. Throws on a
+  /// sequence id seen before.
+  void merge_unit(const std::string& unit_dir);
 
   /// The statistics table printed at the end (Markdown).
   const std::string& table() const { return table_; }
@@ -175,6 +184,8 @@ class DatasetWriter : public Node {
   double train_fraction_;
   bool print_;
   bool live_;
+  bool save_feature_stats_;             // feature_stats.json: the exact per-recording accumulators
+  std::uint64_t next_merged_stream_ = 1;  // merge_unit: stream numbers for the units' recordings
   long long index_every_;
   double index_interval_s_;
   bool staged_ = false, finished_ = false;

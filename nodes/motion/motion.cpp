@@ -307,6 +307,16 @@ void FeatureStats::merge(const FeatureStats& o) {
 
 std::vector<double> FeatureStats::mean() const { return mean_; }
 
+FeatureStats FeatureStats::from_state(std::size_t n, std::vector<double> mean, std::vector<double> m2) {
+  if (mean.size() != static_cast<std::size_t>(kFeatureDim) || m2.size() != static_cast<std::size_t>(kFeatureDim))
+    throw std::invalid_argument("FeatureStats: a state needs 263 means and 263 squared deviations");
+  FeatureStats s;
+  s.n_ = n;
+  s.mean_ = std::move(mean);
+  s.m2_ = std::move(m2);
+  return s;
+}
+
 std::vector<double> FeatureStats::std_grouped() const {
   std::vector<double> s(kFeatureDim, 0.0);
   for (int d = 0; d < kFeatureDim; ++d) s[d] = n_ ? std::sqrt(m2_[d] / static_cast<double>(n_)) : 0.0;

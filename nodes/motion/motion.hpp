@@ -95,6 +95,10 @@ class FeatureStats {
   std::size_t rows() const { return n_; }
   std::vector<double> mean() const;
   std::vector<double> std_grouped() const;  // every entry > 0 (a zero-variance slice gets 1)
+  /// The exact accumulator state (count, running means, sums of squared deviations), so partial
+  /// statistics can be saved and merged later with the same bits as in one process.
+  const std::vector<double>& m2() const { return m2_; }
+  static FeatureStats from_state(std::size_t n, std::vector<double> mean, std::vector<double> m2);
 
  private:
   std::size_t n_ = 0;
