@@ -23,7 +23,8 @@ void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);
 void add_replay(CLI::App& app, int& rc);
 void add_live(CLI::App& app, int& rc);
-void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cmds.cpp)  // also in primereach-model (with --checkpoint)
+void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cmds.cpp)
+void add_slurm(CLI::App& app, int& rc);           // slurm curate (app/slurm_cmd.cpp)  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.
 struct Prediction {

@@ -67,6 +67,7 @@ int main(int argc, char** argv) {
   pr::cli::add_replay(app, rc);
   pr::cli::add_live(app, rc);
   pr::cli::add_shard_commands(app, rc);
+  pr::cli::add_slurm(app, rc);
   // Served by primereach-model (main hands them over before parsing); listed so --help shows them.
   app.add_subcommand("train", "train the diffusion model: text pretraining, fine-tuning with conditions (primereach-model)")
       ->allow_extras();

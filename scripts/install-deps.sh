@@ -16,6 +16,7 @@ packages=(
   libpng-dev zlib1g-dev
   libssl-dev                       # SHA-256 (dataset checksums in evaluation results)
   python3-zmq python3-msgpack      # examples/live_client_mps.py, examples/aria_gen2_bridge.py
+  slurm-wlm munge                  # single-node Slurm cluster for the job-array tests (scripts/slurm-cluster.sh)
 )
 
 missing=()
