@@ -111,10 +111,11 @@ pid_of() {
 running() { kill -0 "$1" 2>/dev/null && [ "$(awk '{print $3}' "/proc/$1/stat" 2>/dev/null)" != Z ]; }
 alive() { local p; p="$(pid_of "$1")"; [ -n "$p" ] && running "$p"; }
 daemons_alive() { alive "$S/munge/munged.pid" && alive "$S/run/slurmctld.pid" && alive "$S/run/slurmd.pid"; }
-# Up: the three daemons alive, slurmctld answering and the node responding and usable.
+# Up: the three daemons alive, slurmctld answering and the node responding and usable (idle,
+# mixed, allocated, completing, planned, ... but not down, drained, failed or "*": not responding).
 is_up() {
   daemons_alive && scontrol ping 2>/dev/null | grep -q 'is UP' &&
-    case "$(node_state)" in idle | mixed | allocated | completing) true ;; *) false ;; esac
+    case "$(node_state)" in "" | *down* | *drain* | *fail* | *'*'* | unknown* | future*) false ;; *) true ;; esac
 }
 node_state() { sinfo -h -n "$NODE" -o %T 2>/dev/null | head -n1; }
 node_idle() { [ "$(node_state)" = idle ]; }

@@ -189,6 +189,11 @@ TEST_F(SlurmCluster, KilledTaskIsCancelledFailsAfterokAndRequeueRunsItAgain) {
 
   const std::string t1 = a + "_1";
   ASSERT_TRUE(wait_state(t1, "RUNNING", 30)) << t1 << " never ran";
+  // RUNNING comes before the script starts: kill it only once it has written its line.
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (!fs::exists(dir + "/runs_1") && std::chrono::steady_clock::now() < end)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  ASSERT_TRUE(fs::exists(dir + "/runs_1")) << t1 << " RUNNING but its script did not start";
   ASSERT_EQ(sh("scancel --signal=KILL " + t1), 0);
   ASSERT_TRUE(wait_state(t1, "CANCELLED", 20)) << t1 << " not CANCELLED: " << states(t1)[t1];
   EXPECT_EQ(job_field(t1, "JobState"), "CANCELLED");
