@@ -35,15 +35,6 @@ std::string paths() {
   return s;
 }
 
-void expect_same_folder(const std::string& a, const std::string& b) {
-  const auto x = test::folder_contents(a), y = test::folder_contents(b);
-  ASSERT_EQ(x.size(), y.size()) << a << " vs " << b;
-  for (const auto& [name, bytes] : x) {
-    ASSERT_TRUE(y.count(name)) << name;
-    EXPECT_TRUE(y.at(name) == bytes) << name << " differs";
-  }
-}
-
 struct Sharded {
   std::string dir;
   explicit Sharded(const std::string& name) : dir(test::temp_dir(name)) {}
@@ -81,9 +72,9 @@ TEST(Shards, MergedShardsEqualOneCurateInAnyOrderAndRerunsOnlyVerify) {
   const std::string one = one_process(s.dir);
   for (int i = 0; i < 3; ++i) ASSERT_EQ(s.curate_shard(i, 3), 0) << s.log(i);
   ASSERT_EQ(s.merge({0, 1, 2}, s.dir + "/merged"), 0) << test::read_text(s.dir + "/merge.log");
-  expect_same_folder(one, s.dir + "/merged");
+  test::expect_same_folder(one, s.dir + "/merged");
   ASSERT_EQ(s.merge({2, 0, 1}, s.dir + "/merged2"), 0);
-  expect_same_folder(one, s.dir + "/merged2");
+  test::expect_same_folder(one, s.dir + "/merged2");
   // A rerun curates nothing again.
   for (int i = 0; i < 3; ++i) {
     ASSERT_EQ(s.curate_shard(i, 3), 0);
@@ -121,7 +112,7 @@ TEST(Shards, AKilledShardKeepsItsFinishedUnitsAndARerunDoesOnlyTheRest) {
   const std::string log = s.log(0);
   EXPECT_NE(log.find(fmt::format("{} curated, {} already complete", 6 - before, before)), std::string::npos) << log;
   ASSERT_EQ(s.merge({0}, s.dir + "/merged"), 0) << test::read_text(s.dir + "/merge.log");
-  expect_same_folder(one, s.dir + "/merged");
+  test::expect_same_folder(one, s.dir + "/merged");
   for (const auto& e : fs::directory_iterator(s.shard(0) + "/units"))
     EXPECT_EQ(e.path().filename().string().find(".partial-"), std::string::npos) << e.path();
 }

@@ -70,15 +70,6 @@ std::string paths(bool long_ones = false) {
   return s;
 }
 
-void expect_same_folder(const std::string& a, const std::string& b) {
-  const auto x = test::folder_contents(a), y = test::folder_contents(b);
-  ASSERT_EQ(x.size(), y.size()) << a << " vs " << b;
-  for (const auto& [name, bytes] : x) {
-    ASSERT_TRUE(y.count(name)) << name;
-    EXPECT_TRUE(y.at(name) == bytes) << name << " differs";
-  }
-}
-
 std::string one_process(const std::string& dir, bool long_ones = false) {
   const std::string out = dir + "/one";
   EXPECT_EQ(test::run_binary(fmt::format("curate --format adt{} --out {}", paths(long_ones), out), dir + "/one.log"), 0);
@@ -92,7 +83,7 @@ TEST(SlurmCurate, LocalProcessesGiveTheOneProcessDataset) {
                              dir + "/local.log"),
             0)
       << test::read_text(dir + "/local.log");
-  expect_same_folder(one, dir + "/ds");
+  test::expect_same_folder(one, dir + "/ds");
 }
 
 TEST(SlurmCurate, AnArrayOnTheClusterGivesTheOneProcessDatasetAndARerunOnlyVerifies) {
@@ -101,11 +92,11 @@ TEST(SlurmCurate, AnArrayOnTheClusterGivesTheOneProcessDatasetAndARerunOnlyVerif
   const std::string one = one_process(dir);
   const std::string cmd = fmt::format("slurm curate --format adt{} --shards 4 --poll-s 0.5 --out {}/ds", paths(), dir);
   ASSERT_EQ(test::run_binary(cmd, dir + "/slurm.log"), 0) << test::read_text(dir + "/slurm.log");
-  expect_same_folder(one, dir + "/ds");
+  test::expect_same_folder(one, dir + "/ds");
   EXPECT_NE(test::read_text(dir + "/slurm.log").find("| all |"), std::string::npos);  // Table 1
   // Again: every task only verifies its units.
   ASSERT_EQ(test::run_binary(cmd, dir + "/slurm2.log"), 0) << test::read_text(dir + "/slurm2.log");
-  expect_same_folder(one, dir + "/ds");
+  test::expect_same_folder(one, dir + "/ds");
   for (int i = 0; i < 4; ++i) {
     const std::string log = test::read_text(fmt::format("{}/ds.work/logs/shard-{}.log", dir, i));
     const auto last_run = log.rfind("of 6 recordings");
@@ -152,7 +143,7 @@ TEST(SlurmCurate, AKilledTaskIsResubmittedAndRedoesOnlyItsUnfinishedRecordings) 
   EXPECT_NE(log.find("resubmitted as"), std::string::npos) << log;
   const std::string shard_log = test::read_text(dir + "/ds.work/logs/shard-0.log");
   EXPECT_NE(shard_log.find("already complete (same binary and options); skipped"), std::string::npos) << shard_log;
-  expect_same_folder(one, dir + "/ds");
+  test::expect_same_folder(one, dir + "/ds");
 }
 
 }  // namespace

@@ -5,6 +5,8 @@
 #include <map>
 #include <sys/wait.h>
 
+#include <gtest/gtest.h>
+
 #include "util/test_util.hpp"
 
 namespace fs = std::filesystem;
@@ -30,6 +32,16 @@ std::map<std::string, std::string> folder_contents(const std::string& dir) {
   for (const auto& e : fs::recursive_directory_iterator(dir))
     if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_text(e.path().string());
   return out;
+}
+
+void expect_same_folder(const std::string& expected, const std::string& actual) {
+  const auto x = folder_contents(expected), y = folder_contents(actual);
+  EXPECT_EQ(x.size(), y.size()) << expected << " vs " << actual;
+  for (const auto& [name, bytes] : x) {
+    const auto it = y.find(name);
+    if (it == y.end()) ADD_FAILURE() << actual << " lacks " << name;
+    else EXPECT_TRUE(it->second == bytes) << name << " differs";
+  }
 }
 
 int run_binary(const std::string& args, const std::string& log) {

@@ -14,6 +14,9 @@ std::string scenario(const std::string& name, sim::ScenarioOptions options);
 /// Every file under `dir`, relative path → bytes.
 std::map<std::string, std::string> folder_contents(const std::string& dir);
 
+/// Fails the test unless the two folders hold the same files with the same bytes.
+void expect_same_folder(const std::string& expected, const std::string& actual);
+
 /// Runs the primereach binary with `args`; returns its exit code. Output goes to `log`.
 int run_binary(const std::string& args, const std::string& log);
 
