@@ -3,6 +3,7 @@
 // Built into both binaries: with --checkpoint the graph has a generator, so primereach hands the
 // command to primereach-model.
 #include <csignal>
+#include <malloc.h>
 #include <filesystem>
 #include <thread>
 #include <fmt/format.h>
@@ -124,6 +125,10 @@ void add_live(CLI::App& app, int& rc) {
       sa.sa_flags = SA_RESETHAND;  // a second signal kills at once
       sigaction(SIGINT, &sa, nullptr);
       sigaction(SIGTERM, &sa, nullptr);
+      // A session runs for hours with many threads allocating: two malloc arenas keep the heap
+      // from spreading over one arena per thread that happened to allocate (RSS then depends on
+      // scheduling, not on the work).
+      mallopt(M_ARENA_MAX, 2);
       RunOptions opt;
       opt.threads = live_threads(a->threads);
       opt.in_flight_per_file = 64;  // live batches are small; let the graph pipeline them

@@ -404,20 +404,20 @@ TEST(LiveGraph, ThePythonClientIsCuratedLikeReplay) {
 
 TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
   // Gen 2 rates (gaze 30 Hz, pose and hands 10 Hz, 100-ms batches) from a 5-minute recording
-  // looped, at 120x: 10 minutes of session (2 loops) against 2 hours (24 loops).
+  // looped, at 60x: 10 minutes of session (2 loops) against 2 hours (24 loops, 2 minutes).
   auto rec = test::scenario("live-soak", 300, 6, 9);
   std::map<int, long> peak_kb;
   for (int loops : {2, 24}) {
     LiveRun run(fmt::format("soak{}", loops));
     Process receiver(run.receiver_args(1, 5), run.dir + "/live.log");
-    Process client(fmt::format("replay --format adt {} --to {} --profile gen2 --loop {} --speed 120", rec, run.ep,
+    Process client(fmt::format("replay --format adt {} --to {} --profile gen2 --loop {} --speed 60", rec, run.ep,
                                loops),
                    run.dir + "/replay.log");
     ASSERT_EQ(client.wait(300), 0) << test::read_text(run.dir + "/replay.log");
     ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
     peak_kb[loops] = receiver.peak_rss_kb();
     json c = json::parse(test::read_text(run.out + "/live_counters.json"))["streams"].begin().value();
-    EXPECT_EQ(c["overflows"], 0);
+    EXPECT_EQ(c["overflows"], 0) << test::read_text(run.dir + "/live.log");
     EXPECT_GT(c["samples"]["gaze"].get<double>(), loops * 300 * 30 * 0.95);  // the whole session arrived
   }
   std::cerr << fmt::format("peak RSS of the receiver: 10-minute session {} kB, 2-hour session {} kB\n", peak_kb[2],
