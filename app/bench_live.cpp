@@ -141,7 +141,7 @@ class Subscriber {
 /// One synthetic Gen 2 headset: paced at 1× on the wall clock, looking at a box 2 m ahead, one
 /// `event` per second about it. Records when each event was sent.
 void gen2_headset(zmq::context_t& ctx, const std::string& endpoint, const std::string& stream, double seconds,
-                  double phase_s, std::atomic<bool>& failed, std::map<std::string, TimeNs>& sent, std::mutex& sent_m,
+                  double phase_s, std::map<std::string, TimeNs>& sent, std::mutex& sent_m,
                   std::int64_t& could_not_send) {
   zmq::socket_t sock(ctx, zmq::socket_type::push);
   sock.set(zmq::sockopt::sndhwm, 10000);
@@ -192,7 +192,6 @@ void gen2_headset(zmq::context_t& ctx, const std::string& endpoint, const std::s
     }
   }
   send(live::Bye{});
-  if (could_not_send > 0) failed = true;
 }
 
 struct Gen2Result {
@@ -211,7 +210,6 @@ Gen2Result run_gen2(int n, double seconds, const std::string& work, bool profile
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the PUB/SUB join
   std::map<std::string, TimeNs> sent;
   std::mutex sent_m;
-  std::atomic<bool> failed{false};
   std::vector<std::int64_t> unsent(static_cast<std::size_t>(n), 0);
   // The headsets share one ZeroMQ context (one I/O thread): real ones run elsewhere, and 64
   // contexts would put 64 I/O threads on the receiver's cores.
@@ -219,7 +217,7 @@ Gen2Result run_gen2(int n, double seconds, const std::string& work, bool profile
   std::vector<std::thread> clients;
   for (int i = 0; i < n; ++i)
     clients.emplace_back([&, i] {
-      gen2_headset(clients_ctx, listen, fmt::format("gen2-{:03d}", i), seconds, 0.1 * i / n, failed, sent, sent_m,
+      gen2_headset(clients_ctx, listen, fmt::format("gen2-{:03d}", i), seconds, 0.1 * i / n, sent, sent_m,
                    unsent[static_cast<std::size_t>(i)]);
     });
   for (auto& t : clients) t.join();
