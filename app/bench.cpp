@@ -130,9 +130,10 @@ double reference_loop_rate(int objects) {
 }  // namespace
 
 void add_bench(CLI::App& app, int& rc) {
-  auto* bench = app.add_subcommand("bench", "benchmarks (curate, live; model and features run in primereach-model)");
+  auto* bench = app.add_subcommand("bench", "benchmarks (curate, live, shards; model and features run in primereach-model)");
   bench->require_subcommand(1);
   add_bench_live(*bench, rc);
+  add_bench_shards(*bench, rc);
   auto* cmd = bench->add_subcommand("curate", "throughput and peak memory of the curation graph");
   struct Opts {
     double minutes = 30, long_minutes = 180;

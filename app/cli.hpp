@@ -4,6 +4,8 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
+#include "graphs/graph_spec.hpp"
+
 namespace pr::cli {
 
 inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
@@ -11,13 +13,21 @@ inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
 /// The data path: --data, else $PRIMEREACH_DATA, else ../shared/data.
 std::string default_data_dir();
 
+/// `--print-graph` (the graph line) / `--print-graph=dot` (its Graphviz dot) on curate, run, live
+/// (app/run_cmd.cpp). `how` is empty when the flag is not given.
+CLI::Option* add_print_graph(CLI::App* cmd, std::string& how);
+/// Prints the graph as `how` says ("line" or "dot"); throws ConfigError for anything else.
+void print_graph(const GraphSpec& spec, const std::string& how);
+
 void add_curate(CLI::App& app, int& rc);
 void add_run(CLI::App& app, int& rc);
 void add_nodes(CLI::App& app, int& rc);
+void add_graph(CLI::App& app, int& rc);  // graph --dot LINE | -f FILE [--svg OUT] (app/graph_cmd.cpp)
 void add_scenario(CLI::App& app, int& rc);
 void add_demo(CLI::App& app, int& rc);
 void add_bench(CLI::App& app, int& rc);
-void add_bench_live(CLI::App& bench, int& rc);  // bench live (app/bench_live.cpp)
+void add_bench_live(CLI::App& bench, int& rc);    // bench live (app/bench_live.cpp)
+void add_bench_shards(CLI::App& bench, int& rc);  // bench shards (app/bench_shards.cpp)
 void add_doctor(CLI::App& app, int& rc);
 void add_motion_commands(CLI::App& app, int& rc);
 void add_evaluate(CLI::App& app, int& rc);

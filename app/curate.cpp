@@ -26,13 +26,13 @@ void add_curate(CLI::App& app, int& rc) {
   auto* cmd = app.add_subcommand("curate", "recordings -> Prime & Reach sequences (index.json, joints/*.npy, stats.json)");
   auto o = std::make_shared<CurateOptions>();
   auto threads = std::make_shared<int>(0);
-  auto print_graph = std::make_shared<bool>(false);
+  auto print_graph = std::make_shared<std::string>();
   auto sequential = std::make_shared<bool>(false);
   auto shard = std::make_shared<std::string>();
   auto manifest = std::make_shared<std::string>();
   cmd->add_option("--format", o->format, "adt | hot3d | mps | hdepic | bvh")
       ->check(CLI::IsMember({"adt", "hot3d", "mps", "hdepic", "bvh"}));
-  cmd->add_option("paths", o->paths, "recording folders / files");
+  cmd->add_option("paths", o->paths, "recording folders / files; FORMAT:PATH (adt:, hot3d:, mps:, hdepic:, bvh:) mixes formats");
   cmd->add_option("--out", o->out, "dataset folder to write");
   cmd->add_option("--gaze-out", o->gaze_out, "write every world gaze ray as CSV ({recording} is replaced)");
   cmd->add_option("--eval", o->eval_out, "also evaluate the curated sequences (ground-truth row) into this folder");
@@ -45,9 +45,15 @@ void add_curate(CLI::App& app, int& rc) {
   cmd->add_option("--send", o->send, "run up to --split-after and send the rest to this endpoint (zmq)");
   cmd->add_option("--receive", o->receive, "receive from this endpoint and run the rest of the graph");
   cmd->add_option("--split-after", o->split_after, "where --send/--receive cut the graph")->capture_default_str();
+  cmd->add_option("--sender-name", o->sender_name, "with --send: this process's name at the receiver (default HOST:PID)");
+  cmd->add_option("--senders", o->senders, "with --receive: how many --send processes feed it (fan-in)")
+      ->capture_default_str();
+  cmd->add_option("--sender-timeout", o->sender_timeout_s,
+                  "with --receive: a sender silent this many seconds without its end is dead: exit 70, no dataset "
+                  "(default 10)");
   cmd->add_option("--threads", *threads, "worker threads (0 = all cores)");
   cmd->add_flag("--sequential", *sequential, "run on one thread without the flow graph");
-  cmd->add_flag("--print-graph", *print_graph, "print the graph line and exit");
+  add_print_graph(cmd, *print_graph);
   cmd->add_option("--shard", *shard,
                   "I/N: curate only shard I of N (0-based) into --out SHARD_DIR, one atomic unit per recording; "
                   "a rerun skips complete units; `merge` joins the shards");
@@ -64,8 +70,8 @@ void add_curate(CLI::App& app, int& rc) {
       }
       if (!manifest->empty()) throw ConfigError("curate: --manifest goes with --shard");
       GraphSpec g = curation_graph(*o);
-      if (*print_graph) {
-        std::cout << g.to_line() << "\n";
+      if (!print_graph->empty()) {
+        cli::print_graph(g, *print_graph);
         rc = kOk;
         return;
       }

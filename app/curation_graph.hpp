@@ -21,6 +21,9 @@ struct CurateOptions {
   double hand_threshold_m = -1;  // < 0: the format's default
   std::string send, receive;
   std::string split_after = "prime_detector";
+  std::string sender_name;       // --send: how the receiver names this process (zmq_sink name)
+  int senders = 1;               // --receive: processes sending to it (zmq_source producers)
+  double sender_timeout_s = -1;  // --receive: a silent sender is dead after this (< 0: the default)
 };
 
 /// reader ! gaze_projector [! gaze_csv_writer] ! event source ! prime_detector ! sequence_cutter

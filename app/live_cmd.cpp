@@ -114,8 +114,15 @@ void add_live(CLI::App& app, int& rc) {
   cmd->add_option("--stop-after", a->stop_after, "end once this many sessions have ended and none is open")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", a->threads, "worker threads (0 = the cores + 4: some of them mostly wait)");
-  cmd->callback([a, &rc] {
+  auto print = std::make_shared<std::string>();
+  add_print_graph(cmd, *print);
+  cmd->callback([a, print, &rc] {
     try {
+      if (!print->empty()) {
+        print_graph(live_graph(*a), *print);
+        rc = kOk;
+        return;
+      }
       std::filesystem::create_directories(a->out);
       GraphSpec spec = live_graph(*a);
       // SIGINT/SIGTERM end the session cleanly: open streams are flushed, the index is written.

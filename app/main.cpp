@@ -58,6 +58,7 @@ int main(int argc, char** argv) {
   pr::cli::add_curate(app, rc);
   pr::cli::add_run(app, rc);
   pr::cli::add_nodes(app, rc);
+  pr::cli::add_graph(app, rc);
   pr::cli::add_scenario(app, rc);
   pr::cli::add_demo(app, rc);
   pr::cli::add_bench(app, rc);

@@ -1,4 +1,4 @@
-// primereach scenario — writes a generated recording (ADT format) with its ground truth.
+// primereach scenario — writes a generated recording (ADT, HOT3D or BVH layout) with its ground truth.
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -8,11 +8,21 @@
 namespace pr::cli {
 
 void add_scenario(CLI::App& app, int& rc) {
-  auto* cmd = app.add_subcommand("scenario", "generate a recording (ADT format) with known pick/put and prime times");
+  auto* cmd = app.add_subcommand(
+      "scenario",
+      "generate a recording with known pick/put and prime times: an ADT folder (default, + ground_truth.json), "
+      "a HOT3D folder (--as hot3d: Z-up MPS world, time-code ground truth, MANO wrists, object_library inside; "
+      "curate --format hot3d) or one BVH file of the body (--as bvh, --out X/rec.bvh; curate --format bvh)");
   auto o = std::make_shared<sim::ScenarioOptions>();
   auto rows = std::make_shared<std::string>("always");
   auto jitter_mm = std::make_shared<double>(0.0);
-  cmd->add_option("--out", o->out_dir, "recording folder to write")->required();
+  auto layout = std::make_shared<std::string>("adt");
+  cmd->add_option("--out", o->out_dir, "recording folder to write (--as bvh: the .bvh file)")->required();
+  cmd->add_option("--as", *layout,
+                  "layout: adt (ADT ground-truth folder, Y up), hot3d (HOT3D Aria folder, Z up, no body; "
+                  "ground_truth.json in its Z-up frame) or bvh (the body's 22 joints only, no gaze or objects)")
+      ->check(CLI::IsMember({"adt", "hot3d", "bvh"}))
+      ->capture_default_str();
   cmd->add_option("--duration", o->duration_s, "seconds")->capture_default_str();
   cmd->add_option("--objects", o->objects, "number of objects")->capture_default_str();
   cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
@@ -42,17 +52,24 @@ void add_scenario(CLI::App& app, int& rc) {
   cmd->add_option("--jitter-deg", o->jitter_deg, "object-pose tracker noise, degrees (every row)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  cmd->callback([o, rows, jitter_mm, &rc] {
+  cmd->callback([o, rows, jitter_mm, layout, &rc] {
     o->object_rows_always = *rows == "always";
+    o->layout = sim::parse_layout(*layout);
     o->jitter_m = *jitter_mm * 1e-3;
     try {
       auto s = sim::write_scenario(*o);
       int primed = 0;
       for (const auto& e : s.events) primed += e.primed;
-      spdlog::info("scenario {}: {:.0f} s, {} objects, {} frames, {} gaze samples, {} body frames, {} object rows, "
-                   "{} events ({} primed)",
-                   o->out_dir, o->duration_s, o->objects, s.frames, s.gaze_samples, s.body_frames, s.object_rows,
-                   s.events.size(), primed);
+      if (o->layout == sim::ScenarioLayout::kBvh)
+        spdlog::info("scenario {} (bvh): {:.0f} s, {} body frames at {} Hz, {} pick/put events in the scene (no gaze)",
+                     o->out_dir, o->duration_s, s.body_frames, o->body_hz, s.events.size());
+      else
+        spdlog::info("scenario {}{}: {:.0f} s, {} objects, {} frames, {} gaze samples, {} {}, {} object rows, "
+                     "{} events ({} primed)",
+                     o->out_dir, o->layout == sim::ScenarioLayout::kAdt ? "" : " (hot3d)", o->duration_s, o->objects,
+                     s.frames, s.gaze_samples, s.body_frames,
+                     o->layout == sim::ScenarioLayout::kAdt ? "body frames" : "hand frames", s.object_rows,
+                     s.events.size(), primed);
       rc = kOk;
     } catch (const std::exception& e) {
       spdlog::error("scenario: {}", e.what());

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
@@ -19,6 +20,7 @@
 #include "nodes/dataset_writer.hpp"
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/csv.hpp"
+#include "nodes/mixed_reader.hpp"
 #include "nodes/pipeline.hpp"
 
 namespace fs = std::filesystem;
@@ -28,9 +30,16 @@ namespace pr::cli {
 
 namespace {
 
-/// The options a unit was made with: the curation graph with the paths and the output left out.
+/// The options a unit was made with: the curation graph with the paths and the output left out
+/// (only their formats stay, sorted: they choose the graph).
 std::string options_line(CurateOptions o) {
-  o.paths = {"PATHS"};
+  std::set<std::string> formats;
+  for (const auto& p : o.paths) {
+    const std::string f = split_format_prefix(p).first;
+    formats.insert(f.empty() ? o.format : f);
+  }
+  o.paths.clear();
+  for (const auto& f : formats) o.paths.push_back(f + ":PATHS");
   o.out = "OUT";
   return curation_graph(o).to_line();
 }
@@ -215,7 +224,7 @@ void add_shard_commands(CLI::App& app, int& rc) {
   auto o = std::make_shared<CurateOptions>();
   auto n = std::make_shared<int>(1);
   auto out = std::make_shared<std::string>();
-  shards->add_option("--format", o->format, "adt | hot3d | mps | hdepic | bvh")->required()
+  shards->add_option("--format", o->format, "adt | hot3d | mps | hdepic | bvh (paths may say FORMAT:PATH instead)")
       ->check(CLI::IsMember({"adt", "hot3d", "mps", "hdepic", "bvh"}));
   shards->add_option("paths", o->paths, "recording folders / files")->required();
   shards->add_option("--shards", *n, "number of shards")->required()->check(CLI::PositiveNumber);

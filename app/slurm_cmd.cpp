@@ -23,6 +23,7 @@
 #include "app/cli.hpp"
 #include "app/curation_graph.hpp"
 #include "graphs/shards.hpp"
+#include "nodes/mixed_reader.hpp"
 #include "nodes/node.hpp"
 
 namespace fs = std::filesystem;
@@ -64,8 +65,12 @@ std::string self_path() { return fs::read_symlink("/proc/self/exe").string(); }
 /// The curate command of shard $1 (the array index), with every option that makes the units.
 std::string curate_command(const SlurmArgs& a, const std::string& shard_expr, const std::string& out_expr) {
   const CurateOptions& o = a.o;
-  std::string cmd = quote(self_path()) + " curate --format " + o.format;
-  for (const auto& p : o.paths) cmd += " " + quote(fs::absolute(p).string());
+  std::string cmd = quote(self_path()) + " curate";
+  if (!o.format.empty()) cmd += " --format " + o.format;
+  for (const auto& entry : o.paths) {
+    const auto [format, path] = split_format_prefix(entry);
+    cmd += " " + quote((format.empty() ? "" : format + ":") + fs::absolute(path).string());
+  }
   cmd += fmt::format(" --window {} --near-miss {} --min-movement {} --split-seed {}", o.window_s, o.near_miss_m,
                      o.min_movement_m, o.split_seed);
   if (o.hand_threshold_m >= 0) cmd += fmt::format(" --hand-threshold {}", o.hand_threshold_m);
@@ -245,8 +250,7 @@ int run_slurm(const SlurmArgs& a, const fs::path& work, const fs::path& array_sc
 }
 
 int slurm_curate(SlurmArgs a) {
-  if (a.o.format.empty() || a.o.paths.empty() || a.o.out.empty())
-    throw ConfigError("slurm curate: --format, recording paths and --out are required");
+  if (a.o.paths.empty() || a.o.out.empty()) throw ConfigError("slurm curate: recording paths and --out are required");
   if (a.shards < 1) throw ConfigError("slurm curate: --shards must be at least 1");
   a.o.out = fs::absolute(a.o.out).string();
   const fs::path work = a.work.empty() ? fs::path(a.o.out + ".work") : fs::absolute(a.work);
@@ -295,9 +299,9 @@ void add_slurm(CLI::App& app, int& rc) {
   slurm->require_subcommand(1);
   auto* cmd = slurm->add_subcommand("curate", "shards as an sbatch array, merge after it, failed shards resubmitted");
   auto a = std::make_shared<SlurmArgs>();
-  cmd->add_option("--format", a->o.format, "adt | hot3d | mps | hdepic | bvh")->required()
+  cmd->add_option("--format", a->o.format, "adt | hot3d | mps | hdepic | bvh (paths may say FORMAT:PATH instead)")
       ->check(CLI::IsMember({"adt", "hot3d", "mps", "hdepic", "bvh"}));
-  cmd->add_option("paths", a->o.paths, "recording folders / files")->required();
+  cmd->add_option("paths", a->o.paths, "recording folders / files; FORMAT:PATH mixes formats")->required();
   cmd->add_option("--out", a->o.out, "dataset folder to write")->required();
   cmd->add_option("--shards", a->shards, "number of shards (array tasks)")->required()->check(CLI::PositiveNumber);
   cmd->add_option("--partition", a->partition, "Slurm partition");

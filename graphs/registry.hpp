@@ -1,22 +1,39 @@
 #pragma once
 // Node registry: maps the names used in graph lines to factories, with a description for
-// `primereach nodes` (ports and parameters, gst-inspect style).
+// `primereach nodes` (ports and parameters, gst-inspect style) and the port types the graph check
+// uses (graphs/port_types.hpp).
 #include <functional>
 #include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "graphs/port_types.hpp"
 #include "nodes/node.hpp"
 
 namespace pr {
 
 struct NodeDoc {
+  using ParamDocs = std::vector<std::pair<std::string, std::string>>;
+  NodeDoc() = default;
+  /// The first six as a user node writes them ({name, "", summary, inputs, outputs, params}).
+  NodeDoc(std::string name_, std::string kind_, std::string summary_, std::string inputs_, std::string outputs_,
+          ParamDocs params_, Placement placement_ = Placement::kPerStream, std::string example_ = {},
+          Ports ports_ = {})
+      : name(std::move(name_)), kind(std::move(kind_)), summary(std::move(summary_)), inputs(std::move(inputs_)),
+        outputs(std::move(outputs_)), params(std::move(params_)), placement(placement_),
+        example(std::move(example_)), ports(std::move(ports_)) {}
+
   std::string name;
-  std::string kind;     // "reader", "source", "node"
+  std::string kind;     // "reader", "source", "node" (set by the registry)
   std::string summary;
-  std::string inputs, outputs;
-  std::vector<std::pair<std::string, std::string>> params;  // name, "default — meaning"
+  std::string inputs, outputs;  // free text: what it takes and gives, with the nuances ports lack
+  /// name, "default — meaning" ("required — ...", "(none) — ..."; ranges as "a | b" in the meaning).
+  ParamDocs params;
+  Placement placement = Placement::kPerStream;  // nodes: one per stream, or shared by all streams
+  std::string example;  // a graph line that uses it
+  /// Port types (graphs/port_types.hpp). ports.known == false: unchecked (anything in, anything out).
+  Ports ports;
 };
 
 /// A link source (zmq_source) yields envelopes of many streams, already merged and sequenced.
@@ -42,6 +59,8 @@ class Registry {
   std::unique_ptr<Node> make(const std::string& n, const Params& p) const;
 
   const std::vector<NodeDoc>& docs() const { return docs_; }
+  /// The doc of `n`, or nullptr when unknown.
+  const NodeDoc* doc(const std::string& n) const;
   /// Throws ConfigError listing the known names if `n` is unknown.
   void check_known(const std::string& n, std::size_t position) const;
 

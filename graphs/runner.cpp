@@ -8,11 +8,13 @@
 #include <cstdio>
 #include <fmt/format.h>
 #include <mutex>
+#include <set>
 #include <optional>
 #include <spdlog/spdlog.h>
 #include <thread>
 #include <unistd.h>
 
+#include "graphs/graph_check.hpp"
 #include "graphs/registry.hpp"
 #include "nodes/pipeline.hpp"
 #include "nodes/readers/batch_source.hpp"
@@ -49,9 +51,27 @@ struct Counters {
   std::atomic<std::int64_t> read_by_type[128] = {};
   std::atomic<std::int64_t> out_by_type[128] = {};
   static int slot(MsgType t) { int v = static_cast<int>(t); return v < 100 ? v : v - 100 + 64; }
+  bool dedupe = false;         // a graph with branches: tally() counts each item once
+  std::set<std::string> seen;  // (only the serial tally node touches it)
 };
 
+/// What one counted item is, for a graph whose branches may deliver it more than once.
+std::string tally_key(const Envelope& e) {
+  const StreamId st = e.header.stream;
+  if (const auto* s = e.get<Sequence>()) return fmt::format("s {} {}", st, s->id);
+  if (const auto* d = e.get<Discard>())
+    return fmt::format("d {} {} {} {} {}", st, d->event.key, d->event.t_event, to_string(d->event.action), d->stage);
+  if (const auto* r = e.get<ErrorReport>()) return fmt::format("x {} {} {} {}", st, r->node, r->where, r->message);
+  if (e.type() == MsgType::kEndOfStream) return fmt::format("e {}", st);
+  return {};
+}
+
 void tally(Counters& c, const Envelope& e) {
+  // A DAG's tally sees what each branch delivers: count each sequence, discard, error and end once.
+  if (c.dedupe) {
+    const std::string key = tally_key(e);
+    if (!key.empty() && !c.seen.insert(key).second) return;
+  }
   c.out_by_type[Counters::slot(e.type())] += sample_count(e);
   switch (e.type()) {
     case MsgType::kSequence: ++c.sequences; break;
@@ -392,13 +412,6 @@ std::vector<Recording> keep_only(std::vector<Recording> recs, const std::set<std
   return kept;
 }
 
-/// Splits the node list at the first shared node: [0, split) per stream, [split, n) shared.
-std::size_t split_point(const std::vector<std::unique_ptr<Node>>& probe) {
-  for (std::size_t i = 0; i < probe.size(); ++i)
-    if (probe[i]->placement() == Placement::kShared) return i;
-  return probe.size();
-}
-
 RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
   const auto& reg = Registry::instance();
   const NodeSpec& head = spec.nodes.front();
@@ -469,98 +482,174 @@ RunStats run_sequential(const GraphSpec& spec, const RunOptions& opt) {
 
 RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   const auto& reg = Registry::instance();
-  if (spec.nodes.empty()) throw ConfigError("empty graph");
-  const NodeSpec& head = spec.nodes.front();
-  if (!reg.is_reader(head.type) && !reg.is_link(head.type)) {
-    reg.check_known(head.type, 1);
-    throw ConfigError(fmt::format("element 1 ({}) must be a reader or zmq_source, not a processing node", head.type));
+  const std::size_t n = spec.nodes.size();
+  const auto edges = spec.all_edges();
+  const bool chain = spec.is_chain();
+  auto label = [&](std::size_t i) {
+    const NodeSpec& ns = spec.nodes[i];
+    const std::string pos = ns.pos.str();
+    return fmt::format("element {} ({}{})", i + 1, element_label(ns), pos.empty() ? "" : " at " + pos);
+  };
+  // Structure (names, cycles, dangling branches, sources) and port types, with positions.
+  check_graph(spec);
+  std::vector<std::vector<std::size_t>> succ(n), pred(n);
+  for (const auto& e : edges) {
+    succ[e.from].push_back(e.to);
+    pred[e.to].push_back(e.from);
   }
-  for (std::size_t i = 1; i < spec.nodes.size(); ++i) {
-    reg.check_known(spec.nodes[i].type, i + 1);
-    if (!reg.is_node(spec.nodes[i].type))
-      throw ConfigError(fmt::format("element {} ({}) is a source; only the first element may be one", i + 1, spec.nodes[i].type));
-  }
+  auto is_source = [&](std::size_t i) { return reg.is_reader(spec.nodes[i].type) || reg.is_link(spec.nodes[i].type); };
+  std::vector<std::size_t> sources;
+  for (std::size_t i = 0; i < n; ++i)
+    if (is_source(i)) sources.push_back(i);
+  // Topological order (Kahn; ties by index, so a chain runs in its written order).
+  std::vector<std::size_t> order, indegree(n);
+  for (std::size_t i = 0; i < n; ++i) indegree[i] = pred[i].size();
+  for (std::size_t i = 0; i < n; ++i)
+    if (indegree[i] == 0) order.push_back(i);
+  for (std::size_t k = 0; k < order.size(); ++k)
+    for (std::size_t v : succ[order[k]])
+      if (--indegree[v] == 0) order.push_back(v);
   // Build every node once up front so parameter errors surface before anything runs.
-  std::vector<std::unique_ptr<Node>> probe;
-  for (std::size_t i = 1; i < spec.nodes.size(); ++i) {
+  std::vector<std::unique_ptr<Node>> probe(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (is_source(i)) continue;
     try {
-      probe.push_back(reg.make(spec.nodes[i].type, spec.nodes[i].params));
+      probe[i] = reg.make(spec.nodes[i].type, spec.nodes[i].params);
     } catch (const ConfigError& e) {
-      throw ConfigError(fmt::format("element {} ({}): {}", i + 1, spec.nodes[i].type, e.what()));
+      throw ConfigError(fmt::format("{}: {}", label(i), e.what()));
     }
   }
   if (opt.sequential) {
+    if (!chain) throw ConfigError("--sequential runs one chain; this graph has branches or joins (run it on 1 thread)");
     probe.clear();
     return run_sequential(spec, opt);
   }
-  const std::size_t split = split_point(probe);
+  // Shared: a shared node and everything downstream of one (one instance for all streams).
+  std::vector<bool> shared(n, false);
+  for (std::size_t i : order) {
+    if (is_source(i)) continue;
+    shared[i] = probe[i]->placement() == Placement::kShared;
+    for (std::size_t p : pred[i]) shared[i] = shared[i] || shared[p];
+  }
 
   std::optional<tbb::global_control> gc;
   if (opt.threads > 0) gc.emplace(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(opt.threads));
 
   auto b = std::make_unique<Built>();
   b->profile.on = opt.profile;
+  b->counters.dedupe = !chain;
   auto t0 = std::chrono::steady_clock::now();
+  Counters* counters = &b->counters;
+  b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters](const Envelope& e) {
+    tally(*counters, e);
+  });
 
-  // Shared tail, ending in the tally.
-  for (std::size_t i = split; i < probe.size(); ++i) {
+  // Shared nodes, in topological order; a shared leaf's output is tallied.
+  std::vector<MFNode*> shared_of(n, nullptr);
+  for (std::size_t i : order) {
+    if (!shared[i]) continue;
     auto r = std::make_unique<NodeRunner>();
     r->node = std::move(probe[i]);
     r->profile = &b->profile;
     b->shared_nodes.push_back(wrap(b->g, r.get()));
     b->shared.push_back(std::move(r));
+    shared_of[i] = b->shared_nodes.back().get();
   }
-  Counters* counters = &b->counters;
-  b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters](const Envelope& e) {
-    tally(*counters, e);
-  });
-  for (std::size_t i = 0; i + 1 < b->shared_nodes.size(); ++i) flow::make_edge(*b->shared_nodes[i], *b->shared_nodes[i + 1]);
-  // The tally counts what the per-stream part delivers (what the shared writers receive), and
-  // whatever the shared nodes emit themselves (their errors).
-  if (!b->shared_nodes.empty()) flow::make_edge(*b->shared_nodes.back(), *b->sink);
-  auto connect_tail = [&](flow::sender<Envelope>& from) {
-    flow::make_edge(from, *b->sink);
-    if (!b->shared_nodes.empty()) flow::make_edge(from, *b->shared_nodes.front());
-  };
+  for (std::size_t i : order) {
+    if (!shared[i]) continue;
+    for (std::size_t v : succ[i]) flow::make_edge(std::get<0>(shared_of[i]->output_ports()), *shared_of[v]);
+    if (succ[i].empty()) flow::make_edge(std::get<0>(shared_of[i]->output_ports()), *b->sink);
+  }
 
-  // A per-stream chain; `first_probe` lets the first chain reuse the probe nodes.
-  auto make_chain = [&](bool use_probe) -> MFNode* {
+  // One stream's per-stream nodes: those reachable from `src` through per-stream nodes, each
+  // instantiated for this stream (the first instance is the probe). Returns what the source's
+  // output feeds. What leaves the per-stream part (a node with no per-stream successor) is tallied.
+  auto build_stream = [&](std::size_t src) {
+    std::vector<bool> mine(n, false);
+    std::vector<std::size_t> stack(succ[src].begin(), succ[src].end());
+    while (!stack.empty()) {
+      const std::size_t i = stack.back();
+      stack.pop_back();
+      if (shared[i] || mine[i]) continue;
+      mine[i] = true;
+      stack.insert(stack.end(), succ[i].begin(), succ[i].end());
+    }
+    std::vector<MFNode*> inst(n, nullptr);
     std::vector<std::unique_ptr<NodeRunner>> runners;
     std::vector<std::unique_ptr<MFNode>> nodes;
-    for (std::size_t i = 0; i < split; ++i) {
+    for (std::size_t i : order) {
+      if (!mine[i]) continue;
+      int inputs = 0;
+      for (std::size_t p : pred[i]) inputs += (p == src || mine[p]);
+      if (inputs > 1)
+        throw ConfigError(fmt::format("{} joins two branches of one stream, whose messages would interleave in no "
+                                      "fixed order; join streams of different sources, or join into a shared element",
+                                      label(i)));
       auto r = std::make_unique<NodeRunner>();
-      r->node = use_probe ? std::move(probe[i]) : reg.make(spec.nodes[i + 1].type, spec.nodes[i + 1].params);
+      r->node = probe[i] ? std::move(probe[i]) : reg.make(spec.nodes[i].type, spec.nodes[i].params);
       r->profile = &b->profile;
       nodes.push_back(wrap(b->g, r.get()));
       runners.push_back(std::move(r));
+      inst[i] = nodes.back().get();
     }
-    for (std::size_t i = 0; i + 1 < nodes.size(); ++i) flow::make_edge(*nodes[i], *nodes[i + 1]);
-    if (!nodes.empty()) connect_tail(std::get<0>(nodes.back()->output_ports()));
+    for (std::size_t i : order) {
+      if (!mine[i]) continue;
+      bool exit = true;
+      for (std::size_t v : succ[i]) {
+        flow::make_edge(std::get<0>(inst[i]->output_ports()), mine[v] ? *inst[v] : *shared_of[v]);
+        exit = exit && !mine[v];
+      }
+      if (exit) flow::make_edge(std::get<0>(inst[i]->output_ports()), *b->sink);
+    }
+    std::vector<flow::receiver<Envelope>*> targets;
+    bool to_sink = true;
+    for (std::size_t v : succ[src]) {
+      targets.push_back(mine[v] ? static_cast<flow::receiver<Envelope>*>(inst[v]) : shared_of[v]);
+      to_sink = to_sink && !mine[v];
+    }
+    if (to_sink) targets.push_back(b->sink.get());
     b->chains.push_back(std::move(runners));
     b->chain_nodes.push_back(std::move(nodes));
-    return b->chain_nodes.back().empty() ? nullptr : b->chain_nodes.back().front().get();
+    return targets;
   };
 
-  std::vector<Recording> recs;
-  if (reg.is_link(head.type)) {
-    MFNode* chain = make_chain(true);
-    auto link = reg.open_link(head.type, head.params);
-    add_source(*b, std::move(link), 0, opt.in_flight_per_file);
-    // The link's envelopes are already merged streams: unwrap and pass on.
-    auto unwrap = std::make_unique<MergeNode>(b->g, flow::serial, [](const SourceItem& it, MergeNode::output_ports_type& p) {
-      if (!it.end) std::get<0>(p).try_put(it.env);
-    });
-    flow::make_edge(*b->limiters.back(), *unwrap);
-    if (chain) flow::make_edge(std::get<0>(unwrap->output_ports()), *chain);
-    else connect_tail(std::get<0>(unwrap->output_ports()));
-    b->merges.push_back(std::move(unwrap));
-  } else {
-    recs = keep_only(reg.open(head.type, head.params), opt.only_recordings);
-    b->streams = static_cast<std::int64_t>(recs.size());
+  // Streams are numbered 1, 2, ... over every reader's recordings in source order. With several
+  // sources, a link's streams are moved to their own range so that no two streams share an id.
+  StreamId next_stream = 1;
+  for (std::size_t li = 0; li < sources.size(); ++li) {
+    const std::size_t src = sources[li];
+    const NodeSpec& head = spec.nodes[src];
+    // A source's parameter errors name the element and where it was written.
+    auto opened = [&](auto&& open) {
+      try {
+        return open();
+      } catch (const ConfigError& e) {
+        throw ConfigError(fmt::format("{}: {}", label(src), e.what()));
+      }
+    };
+    if (reg.is_link(head.type)) {
+      auto targets = build_stream(src);
+      auto link = opened([&] { return reg.open_link(head.type, head.params); });
+      add_source(*b, std::move(link), 0, opt.in_flight_per_file);
+      const StreamId offset = sources.size() > 1 ? (static_cast<StreamId>(li) + 1) << 48 : 0;
+      // The link's envelopes are already merged streams: unwrap and pass on.
+      auto unwrap = std::make_unique<MergeNode>(b->g, flow::serial, [offset](const SourceItem& it, MergeNode::output_ports_type& p) {
+        if (it.end) return;
+        Envelope e = it.env;
+        if (offset && e.header.stream != 0) e.header.stream = offset | (e.header.stream & ((StreamId{1} << 48) - 1));
+        std::get<0>(p).try_put(std::move(e));
+      });
+      flow::make_edge(*b->limiters.back(), *unwrap);
+      for (auto* t : targets) flow::make_edge(std::get<0>(unwrap->output_ports()), *t);
+      b->merges.push_back(std::move(unwrap));
+      continue;
+    }
+    auto recs = keep_only(opened([&] { return reg.open(head.type, head.params); }), opt.only_recordings);
+    b->streams += static_cast<std::int64_t>(recs.size());
     for (std::size_t r = 0; r < recs.size(); ++r) {
-      MFNode* chain = make_chain(r == 0);
+      auto targets = build_stream(src);
       const std::size_t n_src = recs[r].sources.size();
-      b->mergers.push_back(std::make_unique<StreamMerger>(r + 1, recs[r], n_src));
+      b->mergers.push_back(std::make_unique<StreamMerger>(next_stream++, recs[r], n_src));
       StreamMerger* merger = b->mergers.back().get();
       auto merge = std::make_unique<MergeNode>(b->g, flow::serial, [merger](const SourceItem& it, MergeNode::output_ports_type& p) {
         if (it.end) merger->end(it.source);
@@ -576,8 +665,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
           flow::make_edge(*b->limiters.back(), *merge);
         }
       }
-      if (chain) flow::make_edge(std::get<0>(merge->output_ports()), *chain);
-      else connect_tail(std::get<0>(merge->output_ports()));
+      for (auto* t : targets) flow::make_edge(std::get<0>(merge->output_ports()), *t);
       if (n_src == 0) {
         // Nothing to read: the stream is just its header and end.
         Envelope e;
@@ -591,12 +679,13 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     for (auto& in : b->inputs) in->activate();
     for (auto& p : b->parallel) p->input->activate();
     b->g.wait_for_all();
-    // End of the run: finish nodes upstream first, letting each one's output drain.
+    // End of the run: finish nodes upstream first (each stream's in topological order, then the
+    // shared ones), letting each one's output drain.
     for (std::size_t c = 0; c < b->chains.size(); ++c)
       for (std::size_t i = 0; i < b->chains[c].size(); ++i) {
         NodeRunner& r = *b->chains[c][i];
-        MFNode& n = *b->chain_nodes[c][i];
-        r.ports = &n.output_ports();
+        MFNode& node = *b->chain_nodes[c][i];
+        r.ports = &node.output_ports();
         finish_safely(*r.node, r.emitter);
         b->g.wait_for_all();
       }

@@ -1,5 +1,5 @@
 #pragma once
-// Builds a oneTBB flow graph from a GraphSpec and runs it:
+// Builds a oneTBB flow graph from a GraphSpec (a chain, or a DAG with branches and joins) and runs it:
 //
 //   per recording:  file input_node → limiter ┐
 //                   file input_node → limiter ┼→ merge (serial) → per-stream nodes (serial) ┐
@@ -9,8 +9,18 @@
 // Each file's limiter bounds how many of its envelopes are alive anywhere in the graph (an
 // envelope's flow token releases the limiter when the last copy is destroyed), so a fast reader
 // never fills memory: back-pressure reaches the file. Per-stream nodes are instantiated once per
-// recording; shared nodes (writers, zmq_sink) once. Node exceptions become ErrorReport envelopes
-// (nodes/pipeline.hpp); the graph always reaches wait_for_all before anything is destroyed.
+// recording; shared nodes (writers, zmq_sink) once, and so is everything downstream of a shared
+// node. A DAG: each source (reader or link) is a node with no input; every recording of every
+// reader gets its own instances of the per-stream nodes reachable from its reader, wired as the
+// edges say, into the one instance of each shared node; an element with several successors (tee)
+// sends each of them every message. Streams are numbered 1, 2, ... over the readers in order (a
+// link's streams keep theirs unless there are several sources). A per-stream element fed by two
+// branches of the same stream is refused (their messages would interleave in no fixed order);
+// joining different sources' streams, or any branches into a shared element, is fine. The tally
+// counts what leaves the per-stream part (elements with no per-stream successor) and what shared
+// leaves emit; in a DAG each sequence, discard, error and stream end is counted once however many
+// branches deliver it (batches, in RunStats::emitted, once per branch end). Node exceptions become ErrorReport envelopes (nodes/pipeline.hpp); the graph always
+// reaches wait_for_all before anything is destroyed. RunOptions::sequential runs chains only.
 #include <atomic>
 #include <cstdint>
 #include <map>

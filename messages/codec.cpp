@@ -635,10 +635,11 @@ msgpack::object_handle unpack_checked(std::string_view bytes, std::size_t max_by
 
 }  // namespace
 
-std::string encode_header(const Header& h) {
+namespace {
+std::string encode_header_fields(const Header& h, std::uint64_t link) {
   msgpack::sbuffer buf;
   Packer pk(&buf);
-  pk.pack_array(7);
+  pk.pack_array(link ? 8 : 7);
   pk.pack_uint16(h.type);
   pk.pack_uint16(h.version);
   pk.pack_uint64(h.stream);
@@ -646,8 +647,12 @@ std::string encode_header(const Header& h) {
   pk.pack_int64(h.t_capture);
   pk.pack_int64(h.t_emit);
   pk.pack_uint32(h.flags);
+  if (link) pk.pack_uint64(link);
   return std::string(buf.data(), buf.size());
 }
+}  // namespace
+
+std::string encode_header(const Header& h) { return encode_header_fields(h, 0); }
 
 std::string encode_payload(const Payload& p) {
   msgpack::sbuffer buf;
@@ -656,15 +661,54 @@ std::string encode_payload(const Payload& p) {
   return std::string(buf.data(), buf.size());
 }
 
-EncodedEnvelope encode(const Envelope& env) {
+EncodedEnvelope encode(const Envelope& env) { return encode(env, 0); }
+
+EncodedEnvelope encode(const Envelope& env, std::uint64_t link) {
   if (!env.payload) throw std::invalid_argument("encode: envelope has no payload");
   Header h = env.header;
   h.type = static_cast<std::uint16_t>(type_of(*env.payload));
   h.version = kSchemaVersion;
-  return {encode_header(h), encode_payload(*env.payload)};
+  return {encode_header_fields(h, link), encode_payload(*env.payload)};
+}
+
+EncodedEnvelope encode_link_control(std::uint16_t type, std::uint64_t link, const LinkControl& c) {
+  if (!is_link_control(type)) throw std::invalid_argument("encode_link_control: not a link control type");
+  Header h;
+  h.type = type;
+  h.version = 1;
+  msgpack::sbuffer buf;
+  Packer pk(&buf);
+  if (type == kLinkHello) {
+    pk.pack_map(4);
+    key(pk, "name"); pk.pack(c.name);
+    key(pk, "host"); pk.pack(c.host);
+    key(pk, "pid"); pk.pack_int64(c.pid);
+    key(pk, "heartbeat_s"); pk.pack_double(c.heartbeat_s);
+  } else {
+    pk.pack_map(1);
+    key(pk, "sent"); pk.pack_int64(c.sent);
+  }
+  return {encode_header_fields(h, link), std::string(buf.data(), buf.size())};
+}
+
+LinkControl decode_link_control(std::string_view payload) {
+  auto oh = unpack_checked(payload, 1u << 16, "link control payload");
+  MapView m(oh.get(), "link control");
+  LinkControl c;
+  c.name = m.str("name");
+  c.host = m.str("host");
+  c.pid = m.i64("pid");
+  c.heartbeat_s = m.f64("heartbeat_s");
+  c.sent = m.i64("sent");
+  return c;
 }
 
 Header decode_header(std::string_view bytes) {
+  std::uint64_t link = 0;
+  return decode_header(bytes, link);
+}
+
+Header decode_header(std::string_view bytes, std::uint64_t& link) {
   auto oh = unpack_checked(bytes, 1024, "header");
   const auto& o = oh.get();
   // Older headers may be shorter, newer ones longer: read what is there, need the first four.
@@ -692,6 +736,10 @@ Header decode_header(std::string_view bytes) {
   h.t_capture = int_at(4);
   h.t_emit = int_at(5);
   h.flags = static_cast<std::uint32_t>(uint_at(6, 0xffffffff));
+  // Field 7, the zmq link id: anything but an unsigned integer there reads as "no link" (forward
+  // compatible with headers that put something else after field 6).
+  link = 0;
+  if (o.via.array.size > 7 && o.via.array.ptr[7].type == msgpack::type::POSITIVE_INTEGER) link = o.via.array.ptr[7].via.u64;
   return h;
 }
 

@@ -18,7 +18,9 @@
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/csv.hpp"
 #include "nodes/feature_encoder.hpp"
+#include "nodes/io/json_stream.hpp"
 #include "nodes/io/npy.hpp"
+#include "nodes/io/sorted_merge.hpp"
 
 namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;
@@ -406,6 +408,7 @@ void DatasetWriter::process(const Envelope& in, Emitter&) {
       }
       ++error_count_;
       if (errors_.size() < 1000) errors_.push_back(e);
+      if (e.fatal && failure_.empty()) failure_ = fmt::format("{} {}: {}", e.node, e.where, e.message);
       break;
     }
     case MsgType::kEndOfStream: {
@@ -458,14 +461,12 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
                              "frames s-1 and e+1")
                             .dump(),
                         seed_, json(train_fraction_).dump(), layout.dump()));
-  std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
-  if (spill_) std::fflush(spill_);
   for (auto& [ds, d] : stats_) d.duration = d.gap = d.body = d.hand = Running{};
-  for (std::size_t i = 0; i < metas_.size(); ++i) {
-    const Meta& m = metas_[i];
-    json j = json::parse(read_line_at(m.offset, m.length));
+  index_entries_ = 0;
+  auto add_entry = [&](json j) {
     if (live_) j.erase("type");
-    for (const std::string& key : {j.at("dataset").get<std::string>(), std::string("all")}) {
+    const std::string ds = j.at("dataset").get<std::string>(), rec = j.at("recording").get<std::string>();
+    for (const std::string& key : {ds, std::string("all")}) {
       DatasetStats& d = stats_[key];
       d.gap.add(j.at("prime_gap_s").get<double>());
       if (j.at("has_motion").get<bool>()) {
@@ -474,9 +475,39 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
         d.hand.add(j.at("hand_movement_m").get<double>());
       }
     }
-    j["split"] = side_of(split, m.dataset, m.recording);
-    idx.write(j.dump() + (i + 1 < metas_.size() ? ",\n" : "\n"));
+    j["split"] = side_of(split, ds, rec);
+    idx.write((index_entries_++ ? ",\n" : "") + j.dump());
+  };
+  if (!merged_units_.empty()) {
+    // The units' entries, each unit's array read one element at a time, merged by id.
+    class UnitEntries : public SortedRun {
+     public:
+      explicit UnitEntries(const std::string& path) : stream_(path, "sequences") {}
+      bool next(std::string& key, std::string& item) override {
+        std::size_t line = 0;
+        if (!stream_.next(item, line)) return false;
+        key = json::parse(item).at("id").get<std::string>();
+        return true;
+      }
+     private:
+      JsonArrayStream stream_;
+    };
+    std::vector<PendingRun> runs;
+    for (const auto& u : merged_units_)
+      if (!u.first_id.empty())
+        runs.push_back({u.first_id, [path = u.index_path] { return std::make_unique<UnitEntries>(path); }});
+    std::string previous;
+    merge_sorted_runs(std::move(runs), [&](const std::string& id, std::string& item) {
+      if (index_entries_ && id == previous) throw std::runtime_error(fmt::format("merge: sequence {} is in two units", id));
+      previous = id;
+      add_entry(json::parse(item));
+    });
+  } else {
+    std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
+    if (spill_) std::fflush(spill_);
+    for (const Meta& m : metas_) add_entry(json::parse(read_line_at(m.offset, m.length)));
   }
+  if (index_entries_) idx.write("\n");
   // Recordings by (dataset, recording), whatever order the streams came in (a stable sort keeps
   // two streams of one recording in stream order).
   std::vector<const RecordingInfo*> ordered;
@@ -610,12 +641,46 @@ void DatasetWriter::finish(Emitter&) {
                  written_, out_, metas_.size(), duplicates_, other_duplicates_, rewrites_);
     return;
   }
+  if (!failure_.empty()) {
+    // The run failed: nothing is published, an earlier `out` stays as it was.
+    if (spill_) std::fclose(spill_);
+    if (discarded_csv_) std::fclose(discarded_csv_);
+    spill_ = discarded_csv_ = nullptr;
+    std::error_code ec;
+    if (staged_) fs::remove_all(staging_, ec);
+    staged_ = false;
+    finished_ = true;
+    spdlog::error("dataset_writer: the run failed, so {} was not written (earlier contents, if any, are untouched); "
+                  "first fatal error: {}",
+                  out_, failure_);
+    return;
+  }
   ensure_staging();
   write_outputs();
   std::fclose(spill_);
   spill_ = nullptr;
   fs::remove(fs::path(staging_) / ".index-entries.jsonl");
-  // Rows sorted (dataset, recording, key, ...), so the file does not depend on arrival order.
+  // Rows sorted (dataset, recording, key, ...), so the file does not depend on arrival order; a
+  // merge reads the units' sorted files back in order.
+  if (!merged_units_.empty()) {
+    class UnitRows : public SortedRun {
+     public:
+      explicit UnitRows(const std::string& path) : in_(path) { std::getline(in_, row_); }  // the header
+      bool next(std::string& key, std::string& item) override {
+        if (!std::getline(in_, row_)) return false;
+        key = item = row_ + "\n";
+        return true;
+      }
+     private:
+      std::ifstream in_;
+      std::string row_;
+    };
+    std::vector<PendingRun> runs;
+    for (const auto& u : merged_units_)
+      if (!u.first_row.empty())
+        runs.push_back({u.first_row, [path = u.csv_path] { return std::make_unique<UnitRows>(path); }});
+    merge_sorted_runs(std::move(runs), [&](const std::string&, std::string& row) { put(discarded_csv_, row, staging_); });
+  }
   std::sort(discard_rows_.begin(), discard_rows_.end());
   for (const auto& r : discard_rows_) put(discarded_csv_, r, staging_);
   if (std::fclose(discarded_csv_) != 0) throw std::runtime_error(staging_ + "/discarded.csv: close failed");
@@ -623,7 +688,7 @@ void DatasetWriter::finish(Emitter&) {
   replace_folder(staging_, out_);
   finished_ = true;
   if (print_) std::cout << table_ << std::flush;
-  spdlog::info("dataset_writer: {} sequences written to {}", metas_.size(), out_);
+  spdlog::info("dataset_writer: {} sequences written to {}", index_entries_, out_);
 }
 
 // ---- Merging curated units (primereach merge) ----------------------------------------------------
@@ -634,24 +699,19 @@ void DatasetWriter::merge_unit(const std::string& unit) {
   const std::string index_path = (fs::path(unit) / "index.json").string();
   std::ifstream in(index_path);
   if (!in) throw std::runtime_error(index_path + ": cannot read");
-  const json index = json::parse(in);
-  // Sequences: their files as they are (byte copies), their entries without the unit's split.
-  for (json j : index.at("sequences")) {
+  const json index = json::parse(in);  // one recording's: the unit's size, not the dataset's
+  MergedUnit merged{index_path, (fs::path(unit) / "discarded.csv").string(), {}, {}};
+  // Sequences: their files as they are (byte copies); the entries are read again at finish.
+  for (const json& j : index.at("sequences")) {
     const std::string id = j.at("id").get<std::string>();
-    if (ids_.count(id)) throw std::runtime_error(fmt::format("{}: sequence {} is already merged", unit, id));
-    ids_.emplace(id, false);
+    if (merged.first_id.empty() || id < merged.first_id) merged.first_id = id;
     for (const char* kind : kSubfolders) {
       if (!j.contains(kind)) continue;
       const std::string rel = j.at(kind).get<std::string>();
       fs::copy_file(fs::path(unit) / rel, fs::path(staging_) / rel, fs::copy_options::overwrite_existing);
     }
-    j.erase("split");
-    const std::string line = j.dump() + "\n";
-    const std::string ds = j.at("dataset").get<std::string>(), rec = j.at("recording").get<std::string>();
-    put(spill_, line, staging_);
-    metas_.push_back({id, ds, rec, spill_size_, line.size()});
-    spill_size_ += line.size();
-    add_stats(ds, rec, SequenceStats{}, j.at("has_motion").get<bool>());
+    add_stats(j.at("dataset").get<std::string>(), j.at("recording").get<std::string>(), SequenceStats{},
+              j.at("has_motion").get<bool>());
   }
   for (const auto& r : index.at("recordings")) {
     RecordingInfo& info = recordings_[{0, next_merged_stream_++}];
@@ -665,15 +725,16 @@ void DatasetWriter::merge_unit(const std::string& unit) {
     errors_.push_back({e.at("node").get<std::string>(), e.at("where").get<std::string>(),
                        e.at("message").get<std::string>(), false});
   error_count_ += index.at("error_count").get<std::int64_t>();
-  // Discards: rows as written, and counted by dataset and reason (the row's first and 7th fields).
-  const std::string csv_path = (fs::path(unit) / "discarded.csv").string();
-  std::ifstream csv(csv_path);
-  std::string row;
-  std::getline(csv, row);  // header
+  // Discards: counted by dataset and reason here; the rows are read again at finish.
   for (const auto& [ds, reasons] : index.at("discarded_by_dataset").items())
     for (const auto& [reason, n] : reasons.items())
       for (std::int64_t k = 0; k < n.get<std::int64_t>(); ++k) count_discard(ds, reason);
-  while (std::getline(csv, row)) discard_rows_.push_back(row + "\n");
+  std::ifstream csv(merged.csv_path);
+  if (!csv) throw std::runtime_error(merged.csv_path + ": cannot read");
+  std::string header;
+  std::getline(csv, header);
+  if (std::getline(csv, merged.first_row)) merged.first_row += "\n";  // rows are sorted: the first is the least
+  merged_units_.push_back(std::move(merged));
   // Feature statistics: the exact state the unit's run accumulated.
   const std::string fs_path = (fs::path(unit) / "feature_stats.json").string();
   if (fs::exists(fs_path)) {

@@ -25,7 +25,9 @@
 //
 // Offline (live = false, the default): everything is written into `out`.partial-<pid> and renamed
 // into place at finish, so `out` is never half-written; an earlier `out` is replaced only when the
-// new one is complete.
+// new one is complete. A fatal ErrorReport reaching the writer means the run failed (the run then
+// exits 70; e.g. a zmq sender died mid-stream): finish() publishes nothing — the staging folder is
+// removed, `out` is not created, an earlier `out` is left untouched — and logs the first fatal error.
 //
 // Live (live = true, for graphs that run until SIGINT and may be SIGKILLed): files go straight
 // into `out` (created if missing). Per Sequence, its .npy files are each written atomically (temp +
@@ -107,8 +109,9 @@ class DatasetWriter : public Node {
   /// Adds a finished dataset folder of its own (one shard's unit: one recording's curate, written
   /// with feature_stats=true) as if its streams had run here: entries, files (copied), recordings,
   /// discards, errors and the exact feature statistics. finish() then writes the merged dataset,
-  /// byte-identical to one run over all the units' recordings. Offline mode only. Throws on a
-  /// sequence id seen before.
+  /// byte-identical to one run over all the units' recordings, reading the units' entries and
+  /// discard rows back in order (memory per recording, not per sequence). Offline mode only.
+  /// finish() throws on a sequence id that two units hold.
   void merge_unit(const std::string& unit_dir);
 
   /// The statistics table printed at the end (Markdown).
@@ -201,6 +204,14 @@ class DatasetWriter : public Node {
   std::map<RecKey, RecordingInfo> recordings_;
   std::vector<ErrorReport> errors_;
   std::int64_t error_count_ = 0;
+  std::string failure_;  // the first fatal ErrorReport (offline: then nothing is published)
+  std::size_t index_entries_ = 0;  // sequences in the last index.json written
+  // merge_unit: the units' sorted index entries and discard rows, read back at finish by a k-way
+  // merge (io/sorted_merge.hpp), so a merge's memory does not grow with the number of sequences.
+  struct MergedUnit {
+    std::string index_path, csv_path, first_id, first_row;
+  };
+  std::vector<MergedUnit> merged_units_;
   std::string table_;
 
   // Live state: the journal, what earlier sessions wrote (to skip it again), the rewrite triggers.

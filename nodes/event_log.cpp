@@ -2,6 +2,8 @@
 
 #include <cerrno>
 #include <cstring>
+#include <map>
+#include <mutex>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -16,6 +18,20 @@ nlohmann::ordered_json event_json(const Event& e) {
   if (e.window_start != kNoTime) j["window_start"] = ns_to_s(e.window_start);
   return j;
 }
+// One open file per path for every instance of a run (one per recording): the first instance
+// creates it, and each line is one fprintf on the shared FILE*, which stdio locks, so lines from
+// different streams never mix. A later run (all instances gone) creates the file afresh.
+std::shared_ptr<std::FILE> shared_file(const std::string& path) {
+  static std::mutex m;
+  static std::map<std::string, std::weak_ptr<std::FILE>> open;
+  std::lock_guard<std::mutex> lock(m);
+  if (auto f = open[path].lock()) return f;
+  std::FILE* raw = std::fopen(path.c_str(), "w");
+  if (!raw) throw ConfigError(fmt::format("event_log: cannot create {} ({})", path, std::strerror(errno)));
+  std::shared_ptr<std::FILE> f(raw, [](std::FILE* x) { std::fclose(x); });
+  open[path] = f;
+  return f;
+}
 }  // namespace
 
 EventLog::EventLog(const Params& p) {
@@ -24,16 +40,10 @@ EventLog::EventLog(const Params& p) {
   kinds_.insert(kinds.begin(), kinds.end());
   p.check_all_used(type());
   if (file == "-") {
-    f_ = stdout;
+    f_ = std::shared_ptr<std::FILE>(stdout, [](std::FILE*) {});
   } else {
-    f_ = std::fopen(file.c_str(), "w");
-    if (!f_) throw ConfigError(fmt::format("event_log: cannot create {} ({})", file, std::strerror(errno)));
-    own_ = true;
+    f_ = shared_file(file);
   }
-}
-
-EventLog::~EventLog() {
-  if (own_ && f_) std::fclose(f_);
 }
 
 void EventLog::process(const Envelope& in, Emitter& out) {
@@ -45,7 +55,7 @@ void EventLog::process(const Envelope& in, Emitter& out) {
         for (const auto& e : in.get<EventBatch>()->events) {
           auto line = nlohmann::ordered_json{{"kind", "event"}, {"stream", stream}};
           line.update(event_json(e));
-          std::fprintf(f_, "%s\n", line.dump().c_str());
+          std::fprintf(f_.get(), "%s\n", line.dump().c_str());
         }
       break;
     case MsgType::kPrime:
@@ -87,8 +97,8 @@ void EventLog::process(const Envelope& in, Emitter& out) {
     default:
       break;
   }
-  if (!j.is_null()) std::fprintf(f_, "%s\n", j.dump().c_str());
-  if (in.type() == MsgType::kEndOfStream) std::fflush(f_);
+  if (!j.is_null()) std::fprintf(f_.get(), "%s\n", j.dump().c_str());
+  if (in.type() == MsgType::kEndOfStream) std::fflush(f_.get());
   out.emit(in);
 }
 

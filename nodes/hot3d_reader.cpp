@@ -192,7 +192,13 @@ std::vector<Recording> open_hot3d(const Params& p) {
       notes += fmt::format("; gaze {} ({} schema)", fs::path(gaze).filename().string(), schema);
     }
     // Object names from the library; every object in dynamic_objects.csv is dynamic.
-    std::string library = library_opt.empty() ? (folder(dir).parent_path() / "object_library").string() : library_opt;
+    // object_library= if given; else inside the recording (generated recordings carry their own),
+    // else next to it (the HOT3D download's layout).
+    std::string library = library_opt;
+    if (library.empty()) {
+      library = (folder(dir) / "object_library").string();
+      if (!fs::exists(fs::path(library) / "instance.json")) library = (folder(dir).parent_path() / "object_library").string();
+    }
     std::map<std::uint64_t, ObjectInfo> infos;
     if (fs::exists(fs::path(library) / "instance.json")) {
       std::ifstream in(fs::path(library) / "instance.json");

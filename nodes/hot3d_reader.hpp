@@ -4,7 +4,10 @@
 // Reads per folder: mps/slam/closed_loop_trajectory.csv (device time, used for gaze),
 // mps/eye_gaze/{personalized,general}_eye_gaze.csv (vergence schema), dynamic_objects.csv,
 // and hand wrists from mano_hand_pose_trajectory.jsonl (else umetrack_...). Object names come
-// from object_library/instance.json (next to the folder, or object_library=). World: MPS, Z-up.
+// from instance.json in object_library= if given, else in <folder>/object_library/ (generated
+// recordings — primereach scenario --as hot3d — carry their own, so several can sit side by side
+// with different objects), else in object_library/ next to the folder (the HOT3D download).
+// No boxes are read (HOT3D ships meshes): targets are points, the object poses' origins. World: MPS, Z-up.
 // HOT3D's ground-truth files are on the TIME_CODE clock, MPS files on the device clock: without
 // the VRS the offset is estimated by matching headset_trajectory.csv poses to the closed-loop
 // trajectory (or given as time_offset_ns=). No hand meshes are read: the in-hand test uses wrist

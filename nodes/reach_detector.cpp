@@ -28,6 +28,7 @@ ReachDetector::ReachDetector(const Params& p) {
   cfg_.smooth_frames = static_cast<int>(p.integer("smooth_frames", cfg_.smooth_frames));
   cfg_.max_gap_s = p.real("max_gap_s", cfg_.max_gap_s);
   cfg_.head_to_pelvis_m = p.real("head_to_pelvis_m", cfg_.head_to_pelvis_m);
+  cfg_.bodies_only = p.flag("bodies_only", cfg_.bodies_only);
   p.check_all_used("reach_detector");
 
   auto bad = [](const std::string& what) { return ConfigError("reach_detector: " + what); };
@@ -52,7 +53,8 @@ void ReachDetector::process(const Envelope& in, Emitter& out) {
         Stream& s = streams_[id];
         s.up = info->world_up == 'z' ? 2 : 1;
         // Objects mean the in_hand_detector decides; a client's own events mean the client does.
-        s.active = !info->has_objects && !info->has_events;
+        // bodies_only: a mixed curation, where hands without a body are an MPS recording's.
+        s.active = !info->has_objects && !info->has_events && (info->has_body || !cfg_.bodies_only);
         s.use_hands = !info->has_body;
       }
       out.emit(in);

@@ -35,6 +35,8 @@
 //   max_gap_s=0.5        s, a larger gap between body samples restarts detection
 //   head_to_pelvis_m=0.65 m, hands only: the pelvis this far below the device (eye height ~1.6 m,
 //                        pelvis ~0.95 m for an adult)
+//   bodies_only=false    only streams with a body (mocap); set by curate for a mix of formats, so an
+//                        MPS recording's tracked hands give no reaches there, as in curate --format mps
 #include <array>
 #include <deque>
 #include <unordered_map>
@@ -56,6 +58,7 @@ class ReachDetector : public Node {
     int smooth_frames = 5;
     double max_gap_s = 0.5;
     double head_to_pelvis_m = 0.65;
+    bool bodies_only = false;
   };
 
   explicit ReachDetector(const Params& p = {});

@@ -17,6 +17,7 @@ packages=(
   libssl-dev                       # SHA-256 (dataset checksums in evaluation results)
   python3-zmq python3-msgpack      # examples/live_client_mps.py, examples/aria_gen2_bridge.py
   slurm-wlm munge                  # single-node Slurm cluster for the job-array tests (scripts/slurm-cluster.sh)
+  graphviz                         # dot: primereach graph --svg, docs/curation-graph.svg
 )
 
 missing=()

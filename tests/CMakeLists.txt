@@ -26,3 +26,9 @@ foreach(src ${PR_TESTS})
   add_dependencies(${name} primereach)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# The custom-graph example is run by a test (a graph built in code with a user node).
+if(TARGET example_custom_graph)
+  add_dependencies(dag_graph_test example_custom_graph)
+  target_compile_definitions(dag_graph_test PRIVATE PR_EXAMPLE_CUSTOM_GRAPH="$<TARGET_FILE:example_custom_graph>")
+endif()

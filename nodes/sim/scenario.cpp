@@ -8,11 +8,13 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <random>
 #include <unistd.h>
 
 #include "nodes/algo/aria.hpp"
 #include "nodes/algo/interpolate.hpp"
+#include "nodes/motion/bvh_export.hpp"
 
 namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;
@@ -21,7 +23,7 @@ namespace pr::sim {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-constexpr TimeNs kBase = 1'000'000'000'000;  // device clock starts at 1000 s, like a real recording
+constexpr TimeNs kBase = kScenarioClockStartNs;  // device clock starts at 1000 s, like a real recording
 constexpr double kCeiling = 2.6;
 
 double smoothstep(double u) {
@@ -827,13 +829,64 @@ std::vector<Vec3> to_adt51(const BodyPose& b) {
   return j;
 }
 
+// hot3d layout: the MPS world (Z up) is the ADT scene frame (Y up) turned +90° about X,
+// (x, y, z) → (x, −z, y): exact on positions and boxes.
+Vec3 zup(const Vec3& p) { return {p.x(), -p.z(), p.y()}; }
+Pose zup(const Pose& p) {
+  static const Quat r(Eigen::AngleAxisd(kPi / 2, Vec3::UnitX()));
+  return {zup(p.t), (r * p.q).normalized()};
+}
+Target zup(const Target& b) {
+  return Target::box(Vec3(b.min.x(), -b.max.z(), b.min.y()), Vec3(b.max.x(), -b.min.z(), b.max.y()));
+}
+
+// HOT3D's object frames sit at the mesh centre: the hot3d layout writes the box centre's pose.
+Pose centred(const ObjectSpec& o, const Pose& p) { return {p.t + p.q * (0.5 * (o.lo + o.hi)), p.q}; }
+
+constexpr const char* kHot3dSession = "5e1f0c2a-7d3b-4c8e-9a61-3c0ffee00001";
+constexpr std::uint64_t kHot3dHeadsetUid = 5411364721403;  // the real sample's headset uid
+
+// The body's 22 joints at body_hz, frame k at k/body_hz s, written as one BVH file.
+ScenarioSummary write_bvh_layout(const Scene& scene, const ScenarioOptions& opt) {
+  ScenarioSummary sum;
+  const auto n = static_cast<std::int64_t>(std::floor(opt.duration_s * opt.body_hz));
+  if (n < 1) throw std::runtime_error("scenario: the recording is shorter than one body frame");
+  motion::Frames frames;
+  frames.reserve(static_cast<std::size_t>(n));
+  for (std::int64_t k = 0; k < n; ++k) frames.push_back(scene.body(static_cast<double>(k) / opt.body_hz));
+  const fs::path file(opt.out_dir);
+  if (file.has_parent_path()) fs::create_directories(file.parent_path());
+  motion::write_bvh(file.string(), frames, opt.body_hz);
+  sum.body_frames = n;
+  sum.events = scene.events();
+  return sum;
+}
+
 }  // namespace
+
+const char* layout_name(ScenarioLayout l) {
+  switch (l) {
+    case ScenarioLayout::kAdt: return "adt";
+    case ScenarioLayout::kHot3d: return "hot3d";
+    case ScenarioLayout::kBvh: return "bvh";
+  }
+  return "?";
+}
+
+ScenarioLayout parse_layout(const std::string& name) {
+  for (auto l : {ScenarioLayout::kAdt, ScenarioLayout::kHot3d, ScenarioLayout::kBvh})
+    if (name == layout_name(l)) return l;
+  throw std::invalid_argument(fmt::format("scenario: unknown layout '{}' (adt, hot3d or bvh)", name));
+}
 
 ScenarioSummary write_scenario(const ScenarioOptions& opt) {
   if (opt.out_dir.empty()) throw std::runtime_error("scenario: no output folder");
   if (opt.traj_hz <= 0 || opt.gaze_hz <= 0 || opt.body_hz <= 0 || opt.duration_s <= 0)
     throw std::runtime_error("scenario: rates and duration must be positive");
   Scene scene(opt);
+  if (opt.layout == ScenarioLayout::kBvh) return write_bvh_layout(scene, opt);
+  const bool adt = opt.layout == ScenarioLayout::kAdt;
+  const TimeNs tc = kHot3dTimeCodeOffsetNs;  // hot3d: time code = device time − tc
   ScenarioSummary sum;
   fs::path final_dir(opt.out_dir);
   fs::path dir = fs::path(opt.out_dir + fmt::format(".partial-{}", ::getpid()));
@@ -843,13 +896,27 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
   const Pose cpf_T_device = device_T_cpf.inverse();
 
   // Trajectory rows (T_world_device) and object rows on the trajectory's frames.
-  File traj(dir / "aria_trajectory.csv");
+  // hot3d: the closed-loop trajectory (device clock) and the headset rows (time code) hold the
+  // same poses; objects go to dynamic_objects.csv.
+  if (!adt) {
+    fs::create_directories(dir / "mps" / "slam");
+    fs::create_directories(dir / "mps" / "eye_gaze");
+    fs::create_directories(dir / "object_library");
+  }
+  File traj(dir / (adt ? "aria_trajectory.csv" : "mps/slam/closed_loop_trajectory.csv"));
   put(traj, "graph_uid,tracking_timestamp_us,utc_timestamp_ns,tx_world_device,ty_world_device,tz_world_device,"
             "qx_world_device,qy_world_device,qz_world_device,qw_world_device,device_linear_velocity_x_device,"
             "device_linear_velocity_y_device,device_linear_velocity_z_device,angular_velocity_x_device,"
             "angular_velocity_y_device,angular_velocity_z_device,gravity_x_world,gravity_y_world,gravity_z_world,"
-            "quality_score\n");
-  File objs(dir / "scene_objects.csv");
+            "quality_score{}\n",
+      adt ? "" : ",geo_available,tx_ecef_device,ty_ecef_device,tz_ecef_device,qx_ecef_device,qy_ecef_device,"
+                 "qz_ecef_device,qw_ecef_device");
+  std::optional<File> headset;
+  if (!adt) {
+    headset.emplace(dir / "headset_trajectory.csv");
+    put(*headset, "object_uid,timestamp[ns],t_wo_x[m],t_wo_y[m],t_wo_z[m],q_wo_w,q_wo_x,q_wo_y,q_wo_z\n");
+  }
+  File objs(dir / (adt ? "scene_objects.csv" : "dynamic_objects.csv"));
   put(objs, "object_uid,timestamp[ns],t_wo_x[m],t_wo_y[m],t_wo_z[m],q_wo_w,q_wo_x,q_wo_y,q_wo_z\n");
   const auto frames = static_cast<std::int64_t>(std::floor(opt.duration_s * opt.traj_hz));
   std::vector<PoseSample> rows;  // kept only for the gaze interpolation window
@@ -859,9 +926,21 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     const double t = (traj_us(k) * 1000 - kBase) * 1e-9;
     const Pose world_T_device = scene.cpf(t) * cpf_T_device;
     PoseSample s{traj_us(k) * 1000, world_T_device};
-    const Quat& q = s.world_T_device.q;
-    put(traj, "primereach-scenario,{},-1,{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},0,0,0,0,0,0,0,-9.81,0,1\n",
-        traj_us(k), s.world_T_device.t.x(), s.world_T_device.t.y(), s.world_T_device.t.z(), q.x(), q.y(), q.z(), q.w());
+    if (adt) {
+      const Quat& q = s.world_T_device.q;
+      put(traj, "primereach-scenario,{},-1,{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},0,0,0,0,0,0,0,-9.81,0,1\n",
+          traj_us(k), s.world_T_device.t.x(), s.world_T_device.t.y(), s.world_T_device.t.z(), q.x(), q.y(), q.z(), q.w());
+    } else {
+      const Pose w = zup(world_T_device);
+      const Quat& q = w.q;
+      // utc: an arbitrary fixed epoch offset (2024-02-22, as the real sample).
+      put(traj, "{},{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},0,0,0,0,0,0,-0.0,-0.0,-9.81,1.0,0,"
+                "0,0,0,0,0,0,1\n",
+          kHot3dSession, traj_us(k), traj_us(k) * 1000 + 1'708'608'946'000'000'000, w.t.x(), w.t.y(), w.t.z(), q.x(),
+          q.y(), q.z(), q.w());
+      put(*headset, "{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n", kHot3dHeadsetUid,
+          traj_us(k) * 1000 - tc, w.t.x(), w.t.y(), w.t.z(), q.w(), q.x(), q.y(), q.z());
+    }
     const TimeNs ts = object_row_time(opt.traj_hz, k);
     const double to = (ts - kBase) * 1e-9;
     for (std::size_t i = 0; i < scene.objects().size(); ++i) {
@@ -872,8 +951,14 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
       scene.object_pose(static_cast<int>(i), to + 1.0 / opt.traj_hz, &next_moving);
       if (!opt.object_rows_always && !moving && !was_moving[i] && !next_moving && k != 0 && k != frames - 1) continue;
       was_moving[i] = moving;
-      put(objs, "{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n", scene.objects()[i].uid, ts, p.t.x(),
-          p.t.y(), p.t.z(), p.q.w(), p.q.x(), p.q.y(), p.q.z());
+      if (adt) {
+        put(objs, "{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n", scene.objects()[i].uid, ts, p.t.x(),
+            p.t.y(), p.t.z(), p.q.w(), p.q.x(), p.q.y(), p.q.z());
+      } else {
+        const Pose w = zup(centred(scene.objects()[i], p));
+        put(objs, "{},{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n", scene.objects()[i].uid, ts - tc,
+            w.t.x(), w.t.y(), w.t.z(), w.q.w(), w.q.x(), w.q.y(), w.q.z());
+      }
       ++sum.object_rows;
     }
     ++sum.frames;
@@ -881,9 +966,17 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
   };
 
   // Gaze rows, 3 µs before trajectory rows (as ADT); ground truth evaluated on the written rays.
-  File gaze(dir / "eyegaze.csv");
-  put(gaze, "tracking_timestamp_us,yaw_rads_cpf,pitch_rads_cpf,depth_m,yaw_low_rads_cpf,pitch_low_rads_cpf,"
-            "yaw_high_rads_cpf,pitch_high_rads_cpf\n");
+  // hot3d: the vergence schema, per-eye yaws of the gaze point at depth (eyes at ±0.0315 m on X).
+  File gaze(dir / (adt ? "eyegaze.csv" : "mps/eye_gaze/general_eye_gaze.csv"));
+  if (adt) {
+    put(gaze, "tracking_timestamp_us,yaw_rads_cpf,pitch_rads_cpf,depth_m,yaw_low_rads_cpf,pitch_low_rads_cpf,"
+              "yaw_high_rads_cpf,pitch_high_rads_cpf\n");
+  } else {
+    put(gaze, "tracking_timestamp_us,left_yaw_rads_cpf,right_yaw_rads_cpf,pitch_rads_cpf,depth_m,left_yaw_low_rads_cpf,"
+              "right_yaw_low_rads_cpf,pitch_low_rads_cpf,left_yaw_high_rads_cpf,right_yaw_high_rads_cpf,"
+              "pitch_high_rads_cpf,tx_left_eye_cpf,ty_left_eye_cpf,tz_left_eye_cpf,tx_right_eye_cpf,ty_right_eye_cpf,"
+              "tz_right_eye_cpf,session_uid\n");
+  }
   auto& events = scene.events();
   std::vector<bool> primed(events.size(), false);
   std::vector<double> min_gap(events.size(), 1e9);
@@ -940,11 +1033,21 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     if (dir_cpf.z() < 0.1) dir_cpf.z() = 0.1;  // eyes cannot look behind; the truth uses what is written
     const double yaw = std::atan(dir_cpf.x() / dir_cpf.z()), pitch = std::atan(dir_cpf.y() / dir_cpf.z());
     const std::string ys = fmt::format("{:.12f}", yaw), ps = fmt::format("{:.12f}", pitch);
-    put(gaze, "{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", tg_us, ys, ps, (look - o).norm(), yaw - 0.02, pitch - 0.02,
-        yaw + 0.02, pitch + 0.02);
+    const double yr = std::stod(ys), pr_ = std::stod(ps);
+    if (adt) {
+      put(gaze, "{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", tg_us, ys, ps, (look - o).norm(), yaw - 0.02, pitch - 0.02,
+          yaw + 0.02, pitch + 0.02);
+    } else {
+      // The point at the written depth along the written ray; the reader's combined yaw
+      // atan((tan l + tan r) / 2) = atan(x / z) gives back yr.
+      const std::string ds = fmt::format("{:.6f}", (look - o).norm());
+      const Vec3 pt = std::stod(ds) * Vec3(std::tan(yr), std::tan(pr_), 1).normalized();
+      const double l = std::atan((pt.x() - 0.0315) / pt.z()), r = std::atan((pt.x() + 0.0315) / pt.z());
+      put(gaze, "{},{:.17g},{:.17g},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},0.0315,0.0,0.0,-0.0315,0.0,0.0,{}\n",
+          tg_us, l, r, ps, ds, l - 0.02, r - 0.02, pitch - 0.02, l + 0.02, r + 0.02, pitch + 0.02, kHot3dSession);
+    }
     ++sum.gaze_samples;
     // Ground truth on the ray as the reader will rebuild it from the written angles.
-    const double yr = std::stod(ys), pr_ = std::stod(ps);
     const Vec3 d = (world_T_cpf.q * aria::gaze_dir_from_yaw_pitch(yr, pr_)).normalized();
     while (first_open < events.size() && events[first_open].t_event < tg) ++first_open;
     for (std::size_t e = first_open; e < events.size(); ++e) {
@@ -971,11 +1074,33 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
   while (next_traj < frames) rows.push_back(write_traj(next_traj++)), rows.erase(rows.begin());
   for (std::size_t e = 0; e < events.size(); ++e) events[e].min_gap_m = min_gap[e] > 1e8 ? -1 : min_gap[e];
   traj.close();
+  if (headset) headset->close();
   objs.close();
   gaze.close();
 
   // Body: ADT 51-joint skeleton frames, 4.3 ms after the first pose (as the ADT sample).
-  {
+  // hot3d: no body; the wrists at the same times (time code) as MANO wrist transforms.
+  if (!adt) {
+    File hands(dir / "mano_hand_pose_trajectory.jsonl");
+    const auto n_body = static_cast<std::int64_t>(std::floor((opt.duration_s - 0.01) * opt.body_hz));
+    for (std::int64_t j = 0; j < n_body; ++j) {
+      const TimeNs tb = kBase + 4'300'000 + static_cast<TimeNs>(std::llround(j * 1e9 / opt.body_hz));
+      const BodyPose b = scene.body((tb - kBase) * 1e-9);
+      put(hands, "{{\"timestamp_ns\": {}, \"hand_poses\": {{", tb - tc);
+      for (int side = 0; side < 2; ++side) {
+        const Vec3 wrist = zup(b[side == 0 ? 20 : 21]), elbow = zup(b[side == 0 ? 18 : 19]);
+        // Orientation: the hand's x axis along the forearm (not read by primereach).
+        const Quat q = Quat::FromTwoVectors(Vec3::UnitX(), wrist - elbow).normalized();
+        put(hands, "{}\"{}\": {{\"pose\": [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], \"wrist_xform\": {{\"t_xyz\": "
+                   "[{:.6f}, {:.6f}, {:.6f}], \"q_wxyz\": [{:.9f}, {:.9f}, {:.9f}, {:.9f}]}}, \"betas\": [0, 0, 0, 0, 0, "
+                   "0, 0, 0, 0, 0]}}",
+            side ? ", " : "", side, wrist.x(), wrist.y(), wrist.z(), q.w(), q.x(), q.y(), q.z());
+      }
+      put(hands, "}}}}\n");
+      ++sum.body_frames;
+    }
+    hands.close();
+  } else {
     File skel(dir / "Skeleton_T.json");
     put(skel, "{{\n  \"dt_optitrack_minus_device_ns\": {{\"PRIMEREACH0001\": 0}},\n  \"frames\": [\n");
     const auto n_body = static_cast<std::int64_t>(std::floor((opt.duration_s - 0.01) * opt.body_hz));
@@ -992,8 +1117,22 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     skel.close();
   }
 
-  // Static tables, object boxes and instances.
-  {
+  // Static tables, object boxes and instances. hot3d: the object library (names), no boxes.
+  if (!adt) {
+    json inst = json::object();
+    for (std::size_t i = 0; i < scene.objects().size(); ++i) {
+      const auto& o = scene.objects()[i];
+      inst[std::to_string(o.uid)] = {{"instance_bop_id", std::to_string(i + 1)}, {"instance_id", std::to_string(o.uid)},
+                                     {"instance_name", o.name}, {"instance_type", "object"},
+                                     {"motion_type", "dynamic"}, {"rigidity", "rigid"}};
+    }
+    write_json(dir / "object_library" / "instance.json", inst);
+    write_json(dir / "metadata.json",
+               {{"gt_available_status", {{"mano_hand_pose_gt", true}, {"umetrack_hand_pose_gt", false},
+                                         {"object_pose_gt", true}}},
+                {"headset", "Aria"}, {"participant_id", "P0000"},
+                {"recording_name", final_dir.filename().string()}, {"generator", "primereach scenario"}});
+  } else {
     File box(dir / "3d_bounding_box.csv");
     put(box, "object_uid,timestamp[ns],p_local_obj_xmin[m],p_local_obj_xmax[m],p_local_obj_ymin[m],p_local_obj_ymax[m],"
              "p_local_obj_zmin[m],p_local_obj_zmax[m]\n");
@@ -1011,14 +1150,16 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
                  {"category_uid", 0}, {"motion_type", "dynamic"}, {"instance_type", "human"}, {"rigidity", "deformable"}};
     box.close();
     write_json(dir / "instances.json", inst);
+    write_json(dir / "skeleton_aria_association.json",
+               {{"SkeletonMetadata", {{{"AssociatedDeviceSerial", "PRIMEREACH0001"}, {"SkeletonId", 1}, {"SkeletonName", "Skeleton_T"}}}}});
+    write_json(dir / "metadata.json", {{"serial", "PRIMEREACH0001"}, {"scene", "generated"}, {"is_multi_person", false},
+                                       {"num_skeletons", 1}, {"gt_time_domain", "DEVICE_CAPTURE"},
+                                       {"dataset_name", "primereach_generated"}, {"dataset_version", "1.0"}});
   }
-  write_json(dir / "skeleton_aria_association.json",
-             {{"SkeletonMetadata", {{{"AssociatedDeviceSerial", "PRIMEREACH0001"}, {"SkeletonId", 1}, {"SkeletonName", "Skeleton_T"}}}}});
-  write_json(dir / "metadata.json", {{"serial", "PRIMEREACH0001"}, {"scene", "generated"}, {"is_multi_person", false},
-                                     {"num_skeletons", 1}, {"gt_time_domain", "DEVICE_CAPTURE"},
-                                     {"dataset_name", "primereach_generated"}, {"dataset_version", "1.0"}});
   json evs = json::array();
-  for (const auto& e : events) {
+  for (const auto& e0 : events) {
+    TruthEvent e = e0;
+    if (!adt) e.target = zup(e0.target);  // the recording's Z-up world
     evs.push_back({{"object_uid", e.object_uid}, {"object", e.object}, {"action", to_string(e.action)},
                    {"t_event_ns", e.t_event}, {"gaze_case", e.gaze_case}, {"planned_gap_m", e.planned_gap_m},
                    {"primed", e.primed}, {"t_prime_ns", e.t_prime}, {"t_prime_planned_ns", e.t_prime_planned},
@@ -1028,21 +1169,31 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
                    {"target_min", {e.target.min.x(), e.target.min.y(), e.target.min.z()}},
                    {"target_max", {e.target.max.x(), e.target.max.y(), e.target.max.z()}}});
   }
-  write_json(dir / "ground_truth.json",
-             {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
-              {"objects", opt.objects}, {"traj_hz", opt.traj_hz}, {"gaze_hz", opt.gaze_hz}, {"body_hz", opt.body_hz},
-              {"window_s", opt.window_s}, {"near_miss_m", opt.near_miss_m},
-              {"hover_fraction", opt.hover_fraction}, {"regrasp_fraction", opt.regrasp_fraction},
-              {"early_glance_fraction", opt.early_glance_fraction}, {"jitter_m", opt.jitter_m},
-              {"jitter_deg", opt.jitter_deg},
-              {"definition", "t_prime = first written gaze sample in [window_start, t_event] whose ray hits the "
-                             "target box or passes within near_miss_m of it (object in front); window_start = "
-                             "t_event - window, for puts max(that, t_lift), t_lift = the pick's t_event"},
-              {"events", evs}});
+  json truth = {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
+                {"objects", opt.objects}, {"traj_hz", opt.traj_hz}, {"gaze_hz", opt.gaze_hz}, {"body_hz", opt.body_hz},
+                {"window_s", opt.window_s}, {"near_miss_m", opt.near_miss_m},
+                {"hover_fraction", opt.hover_fraction}, {"regrasp_fraction", opt.regrasp_fraction},
+                {"early_glance_fraction", opt.early_glance_fraction}, {"jitter_m", opt.jitter_m},
+                {"jitter_deg", opt.jitter_deg},
+                {"definition", "t_prime = first written gaze sample in [window_start, t_event] whose ray hits the "
+                               "target box or passes within near_miss_m of it (object in front); window_start = "
+                               "t_event - window, for puts max(that, t_lift), t_lift = the pick's t_event"}};
+  if (!adt) {
+    truth["layout"] = layout_name(opt.layout);
+    truth["world_up"] = "z";
+    truth["frame"] = "MPS world, Z up: the ADT scene frame turned +90 degrees about X, (x, y, z) -> (x, -z, y); "
+                     "targets are the rotated boxes (the reader sees only the box centres, as object origins)";
+    truth["time_code_offset_ns"] = tc;
+    truth["clock"] = "device (tracking_timestamp_us); the time-code files are device time - time_code_offset_ns";
+  }
+  truth["events"] = evs;
+  write_json(dir / "ground_truth.json", truth);
   std::error_code ec;
   fs::remove_all(final_dir, ec);
   fs::rename(dir, final_dir);
   sum.events = events;
+  if (!adt)
+    for (auto& e : sum.events) e.target = zup(e.target);
   return sum;
 }
 

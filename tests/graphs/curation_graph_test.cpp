@@ -51,15 +51,7 @@ TEST(CurationGraph, FindsEveryGroundTruthEventWithItsPrimeTime) {
     auto truth = sim::read_ground_truth(rec);
     auto index = index_of(out);
     std::vector<std::pair<std::string, double>> discarded;  // key, t_event
-    std::istringstream csv(test::read_text(out + "/discarded.csv"));
-    std::string line;
-    std::getline(csv, line);
-    while (std::getline(csv, line)) {
-      std::vector<std::string> f;
-      std::stringstream ss(line);
-      for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
-      discarded.push_back({f[2] + "/" + f[3], std::stod(f[4])});
-    }
+    for (const auto& f : test::discarded_rows(out)) discarded.push_back({f[2] + "/" + f[3], std::stod(f[4])});
     const double gaze_period = 1.0 / 30;
     for (const auto& e : truth) {
       ++cases[e.gaze_case];
@@ -88,7 +80,9 @@ TEST(CurationGraph, FindsEveryGroundTruthEventWithItsPrimeTime) {
                            : e.gaze_case == "hit"   ? e.primed
                                                     : !e.primed;
       as_planned[e.gaze_case] += planned;
-      if (planned && e.gaze_case == "near_in") EXPECT_LE(e.min_gap_m, 0.05);
+      if (planned && e.gaze_case == "near_in") {
+        EXPECT_LE(e.min_gap_m, 0.05);
+      }
     }
   }
   // Near misses at 2-4 cm counted, at 8-12 cm not, events never looked at dropped: each case
@@ -113,14 +107,7 @@ std::vector<Reported> reported_events(const std::string& out) {
   for (const auto& s : index["sequences"])
     all.push_back({s["object_uid"].get<std::uint64_t>(), s["action"].get<std::string>(), "",
                    s["t_event"].get<double>(), s["t_prime"].get<double>(), s["window_start"].get<double>(), true});
-  std::istringstream csv(test::read_text(out + "/discarded.csv"));
-  std::string line;
-  std::getline(csv, line);
-  EXPECT_EQ(line, "dataset,recording,key,action,t_event_s,stage,reason,window_start_s");
-  while (std::getline(csv, line)) {
-    std::vector<std::string> f;
-    std::stringstream ss(line);
-    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+  for (const auto& f : test::discarded_rows(out)) {
     Reported r;
     r.uid = std::stoull(f.at(2).substr(0, f[2].find('@')));
     r.action = f.at(3);
@@ -219,7 +206,9 @@ TEST(CurationGraph, SeveralRecordingsInOneRun) {
   EXPECT_EQ(sides, (std::set<std::string>{"train", "test"}));  // round(0.7·3) = 2 train, 1 test
   for (const auto& s : index["sequences"]) {
     for (const auto& r : index["recordings"])
-      if (r["recording"] == s["recording"]) EXPECT_EQ(r["split"], s["split"]);
+      if (r["recording"] == s["recording"]) {
+        EXPECT_EQ(r["split"], s["split"]);
+      }
   }
 }
 
@@ -346,7 +335,8 @@ TEST(CurationGraph, ConfigurationErrorsNameTheElement) {
     run_graph(parse_graph_line("gaze_projector ! prime_detector"));
     FAIL();
   } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("must be a reader"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("gaze_projector: no input"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("no source"), std::string::npos) << e.what();
   }
 }
 

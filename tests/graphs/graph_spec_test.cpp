@@ -1,7 +1,9 @@
 // Graph lines ("a k=v ! b ! c x=1 y=\"two words\""): parsing, the to_line round trip, the syntax errors,
-// and the typed Params getters the nodes read their parameters with.
+// and the typed Params getters the nodes read their parameters with. Then graphs that are not one
+// chain (names, branches, joins, forward references), graph files, positions in errors.
 #include "graphs/graph_spec.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <limits>
@@ -10,25 +12,14 @@
 
 #include "nodes/node.hpp"  // ConfigError
 #include "nodes/params.hpp"
+#include "util/test_util.hpp"
 
 namespace pr {
 namespace {
 
 using KV = std::map<std::string, std::string>;
 
-template <class F>
-std::string config_error(F&& f) {
-  try {
-    f();
-  } catch (const ConfigError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a ConfigError: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "no ConfigError thrown";
-  return {};
-}
+using test::config_error;
 
 bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
@@ -286,6 +277,271 @@ TEST(Params, FromGraphLine) {
   EXPECT_EQ(p.list("datasets"), (std::vector<std::string>{"adt", "hot3d"}));
   EXPECT_TRUE(p.flag("exclude_initial_fixation", false));
   EXPECT_NO_THROW(p.check_all_used("prime_detector"));
+}
+
+
+// ================================================================== graphs (chains, branches, joins)
+
+std::vector<EdgeSpec> E(std::initializer_list<std::pair<std::size_t, std::size_t>> l) {
+  std::vector<EdgeSpec> out;
+  for (auto [a, b] : l) out.push_back({a, b});
+  return out;
+}
+
+std::string edges_str(const GraphSpec& g) {
+  std::string s;
+  for (const auto& e : g.all_edges()) s += fmt::format("{}->{} ", e.from, e.to);
+  return s;
+}
+
+// line -> spec -> line -> spec: the same graph both times, and the line form is a fixed point.
+void expect_round_trip(const GraphSpec& g) {
+  const std::string line = g.to_line();
+  GraphSpec back;
+  ASSERT_NO_THROW(back = parse_graph_line(line)) << line;
+  EXPECT_TRUE(same_graph(g, back)) << line << "\n  edges " << edges_str(g) << "\n  back  " << edges_str(back);
+  EXPECT_EQ(back.to_line(), line);
+  EXPECT_EQ(back.is_chain(), g.is_chain()) << line;
+}
+
+// Every chain line parses to the chain form (edges empty), names or not.
+TEST(GraphLanguage, ChainsKeepTheChainForm) {
+  for (const char* line : {"a k=v ! b ! c x=1 y=\"two words\"", "single", "x ! y ! z",
+                           "adt_reader path=/data/rec ! gaze_projector ! prime_detector window_s=10"}) {
+    SCOPED_TRACE(line);
+    GraphSpec g = parse_graph_line(line);
+    EXPECT_TRUE(g.edges.empty());
+    EXPECT_TRUE(g.is_chain());
+    for (const auto& n : g.nodes) EXPECT_TRUE(n.name.empty());
+    EXPECT_EQ(g.to_line(), parse_graph_line(g.to_line()).to_line());
+  }
+  GraphSpec named = parse_graph_line("a: adt_reader path=x ! b: gaze_projector ! dataset_writer out=ds");
+  EXPECT_TRUE(named.edges.empty());
+  ASSERT_EQ(named.nodes.size(), 3u);
+  EXPECT_EQ(named.nodes[0].name, "a");
+  EXPECT_EQ(named.nodes[1].name, "b");
+  EXPECT_EQ(named.nodes[2].name, "");
+  EXPECT_EQ(named.to_line(), "a: adt_reader path=x ! b: gaze_projector ! dataset_writer out=ds");
+  expect_round_trip(named);
+  // A chain written with a reference is still the chain form when its order is the chain's.
+  GraphSpec via_ref = parse_graph_line("r: adt_reader path=x  r. ! gaze_projector");
+  EXPECT_TRUE(via_ref.edges.empty());
+  EXPECT_TRUE(same_graph(via_ref, parse_graph_line("r: adt_reader path=x ! gaze_projector")));
+  // NAME:TYPE in one word is the same as NAME: TYPE.
+  EXPECT_TRUE(same_graph(parse_graph_line("a:adt_reader path=x ! b:gaze_projector"),
+                         parse_graph_line("a: adt_reader path=x ! b: gaze_projector")));
+}
+
+// Each element's position is its type token's line and column (1-based), file empty.
+TEST(GraphLanguage, PositionsInALine) {
+  GraphSpec g = parse_graph_line("adt_reader path=x ! t: tee ! gaze_csv_writer file=g.csv  t. ! w:dataset_writer out=d");
+  ASSERT_EQ(g.nodes.size(), 4u);
+  EXPECT_EQ(g.nodes[0].pos.column, 1);
+  EXPECT_EQ(g.nodes[1].pos.column, 24);
+  EXPECT_EQ(g.nodes[2].pos.column, 30);
+  EXPECT_EQ(g.nodes[3].pos.column, 65);  // after "w:"
+  for (const auto& n : g.nodes) {
+    EXPECT_EQ(n.pos.line, 1);
+    EXPECT_EQ(n.pos.file, "");
+  }
+  EXPECT_EQ(g.nodes[1].pos.str(), "line 1, column 24");
+}
+
+TEST(GraphLanguage, TeeAndBranch) {
+  GraphSpec g = parse_graph_line(
+      "adt_reader path=rec ! gaze_projector ! t: tee ! dataset_writer out=ds  t. ! gaze_csv_writer file=g.csv");
+  ASSERT_EQ(g.nodes.size(), 5u);
+  EXPECT_EQ(g.nodes[2].type, "tee");
+  EXPECT_EQ(g.nodes[2].name, "t");
+  EXPECT_EQ(g.nodes[4].type, "gaze_csv_writer");
+  EXPECT_EQ(g.nodes[4].params.str("file"), "g.csv");
+  EXPECT_EQ(g.edges, E({{0, 1}, {1, 2}, {2, 3}, {2, 4}}));
+  EXPECT_FALSE(g.is_chain());
+  expect_round_trip(g);
+  EXPECT_EQ(g.to_line(),
+            "adt_reader path=rec ! gaze_projector ! t: tee ! dataset_writer out=ds  t. ! gaze_csv_writer file=g.csv");
+  // A branch from any named element, no tee.
+  GraphSpec b = parse_graph_line("adt_reader path=rec ! p: gaze_projector ! event_log  p. ! gaze_csv_writer file=g.csv");
+  EXPECT_EQ(b.edges, E({{0, 1}, {1, 2}, {1, 3}}));
+  expect_round_trip(b);
+}
+
+// Two readers joined into one element, named after the chains that use it (forward references).
+TEST(GraphLanguage, JoinOfTwoReadersWithForwardReferences) {
+  const std::string line =
+      "adt_reader path=a ! j.   bvh_reader path=b.bvh ! j.   "
+      "j: gaze_projector ! t: tee ! dataset_writer out=ds   t. ! gaze_csv_writer file=g.csv";
+  GraphSpec g = parse_graph_line(line);
+  ASSERT_EQ(g.nodes.size(), 6u);
+  EXPECT_EQ(g.nodes[0].type, "adt_reader");
+  EXPECT_EQ(g.nodes[1].type, "bvh_reader");
+  EXPECT_EQ(g.nodes[1].params.str("path"), "b.bvh");
+  EXPECT_EQ(g.nodes[2].name, "j");
+  EXPECT_EQ(g.edges, E({{0, 2}, {1, 2}, {2, 3}, {3, 4}, {3, 5}}));
+  expect_round_trip(g);
+  // The same graph with the join written after its definition.
+  GraphSpec g2 = parse_graph_line(
+      "adt_reader path=a ! j: gaze_projector ! t: tee ! dataset_writer out=ds  bvh_reader path=b.bvh ! j.  "
+      "t. ! gaze_csv_writer file=g.csv");
+  EXPECT_EQ(g2.edges, E({{0, 1}, {1, 2}, {2, 3}, {4, 1}, {2, 5}}));
+  expect_round_trip(g2);
+}
+
+// Specs made in code (no names): to_line invents anonymous '@' labels where it must refer to an
+// element, and they parse back to unnamed elements.
+TEST(GraphLanguage, ToLineInventsAnonymousLabels) {
+  GraphSpec g;
+  for (const char* t : {"adt_reader", "gaze_projector", "tee", "dataset_writer", "tee", "gaze_csv_writer", "event_log"})
+    g.nodes.push_back({t, {}});
+  g.nodes[0].params.set("path", "rec");
+  g.edges = E({{0, 1}, {1, 2}, {2, 3}, {2, 4}, {4, 5}, {4, 6}});
+  const std::string line = g.to_line();
+  EXPECT_EQ(line, "adt_reader path=rec ! gaze_projector ! @tee1: tee ! dataset_writer  @tee1. ! @tee2: tee ! "
+                  "gaze_csv_writer  @tee2. ! event_log");
+  GraphSpec back = parse_graph_line(line);
+  for (const auto& n : back.nodes) EXPECT_EQ(n.name, "");
+  expect_round_trip(g);
+
+  // Edges in any order, from and to elements written later, an element linked to nothing.
+  GraphSpec h;
+  for (const char* t : {"dataset_writer", "gaze_projector", "adt_reader", "bvh_reader", "event_log", "in_hand_detector"})
+    h.nodes.push_back({t, {}});
+  h.nodes[5].name = "lonely";
+  h.edges = E({{2, 1}, {1, 0}, {3, 1}, {1, 4}});
+  expect_round_trip(h);
+  h.nodes[5].name = "";
+  expect_round_trip(h);
+  h.edges = E({{3, 1}, {2, 1}, {1, 4}, {1, 0}, {5, 5}});
+  expect_round_trip(h);
+  // A named element keeps its name as its label; invented labels do not clash with names.
+  h.nodes[1].name = "gaze_projector1";
+  expect_round_trip(h);
+}
+
+const char* kTeeFile = R"(# curation with a gaze table on the side
+adt_reader path=rec !   # the recording
+  gaze_projector !
+
+  t: tee ! dataset_writer out=ds
+# the branch
+t. ! gaze_csv_writer file="g#1.csv"   # '#' in quotes is not a comment
+)";
+
+TEST(GraphLanguage, FileFormEqualsLineForm) {
+  GraphSpec file = parse_graph_text(kTeeFile, "tee.graph");
+  GraphSpec line = parse_graph_line(
+      "adt_reader path=rec ! gaze_projector ! t: tee ! dataset_writer out=ds  t. ! gaze_csv_writer file=g#1.csv");
+  EXPECT_TRUE(same_graph(file, line)) << edges_str(file);
+  EXPECT_EQ(file.nodes[4].params.str("file"), "g#1.csv");
+  // Positions: file, line, column of the type token.
+  EXPECT_EQ(file.nodes[0].pos.str(), "tee.graph:2:1");
+  EXPECT_EQ(file.nodes[1].pos.str(), "tee.graph:3:3");
+  EXPECT_EQ(file.nodes[2].pos.str(), "tee.graph:5:6");
+  EXPECT_EQ(file.nodes[4].pos.str(), "tee.graph:7:6");
+  // CRLF line ends, no final newline.
+  GraphSpec crlf = parse_graph_text("adt_reader path=rec ! gaze_projector !\r\n t: tee ! dataset_writer out=ds\r\n"
+                                    "t. ! gaze_csv_writer file=\"g#1.csv\"",
+                                    "crlf.graph");
+  EXPECT_TRUE(same_graph(crlf, line));
+  // A chain file is the chain form.
+  GraphSpec chain = parse_graph_text("adt_reader path=rec !\n  gaze_projector !\n  # note\n\n  event_log\n", "c.graph");
+  EXPECT_TRUE(chain.edges.empty());
+  EXPECT_TRUE(same_graph(chain, parse_graph_line("adt_reader path=rec ! gaze_projector ! event_log")));
+  // In a line '#' is an ordinary character.
+  EXPECT_EQ(parse_graph_line("n a=x#y").nodes[0].params.str("a"), "x#y");
+  // to_line() quotes '#', so its output is also a valid file.
+  EXPECT_TRUE(same_graph(parse_graph_text(line.to_line(), "again.graph"), line));
+}
+
+TEST(GraphLanguage, ParseGraphFile) {
+  const std::string dir = test::temp_dir("graph_spec_file");
+  test::write_text(dir + "/tee.graph", kTeeFile);
+  GraphSpec g = parse_graph_file(dir + "/tee.graph");
+  EXPECT_TRUE(same_graph(g, parse_graph_text(kTeeFile, "x")));
+  EXPECT_EQ(g.nodes[2].pos.str(), dir + "/tee.graph:5:6");
+  std::string msg = test::data_error([&] { parse_graph_file(dir + "/missing.graph"); });
+  EXPECT_TRUE(contains(msg, dir + "/missing.graph")) << msg;
+  test::write_text(dir + "/bad.graph", "adt_reader path=rec !\n  gaze_projector ! !\n");
+  msg = config_error([&] { parse_graph_file(dir + "/bad.graph"); });
+  EXPECT_TRUE(contains(msg, dir + "/bad.graph:2:20: ")) << msg;
+}
+
+// Every malformed graph: the message starts with the position and names the element and the token.
+TEST(GraphLanguage, ErrorsNamePositionElementAndToken) {
+  struct Case {
+    std::string text;
+    std::vector<std::string> expect;  // the first is the message's start
+  };
+  const std::vector<Case> line_cases = {
+      {"! a", {"line 1, column 1: ", "'!'"}},
+      {"adt_reader ! ! gaze_projector", {"line 1, column 14: ", "'!'", "adt_reader"}},
+      {"adt_reader ! gaze_projector !", {"line 1, column 29: ", "ends with '!'", "gaze_projector"}},
+      {"path=x adt_reader", {"line 1, column 1: ", "element 1", "'path=x'"}},
+      {"adt_reader ! t: tee ! gaze_csv_writer file=a file=b",
+       {"line 1, column 46: ", "gaze_csv_writer", "'file' given twice", "'file=a'", "'file=b'"}},
+      {"adt_reader ! p: gaze_projector k=1 k=2", {"line 1, column 36: ", "p: gaze_projector", "'k' given twice"}},
+      {"adt_reader path=\"rec", {"line 1, column 12: ", "adt_reader", "unterminated quote", "path=\"rec"}},
+      {"adt_reader ! t: tee ! event_log  t: gaze_csv_writer",
+       {"line 1, column 34: ", "name 't' used twice", "t: tee at line 1, column 17",
+        "t: gaze_csv_writer at line 1, column 37"}},
+      {"adt_reader ! j.", {"line 1, column 14: ", "'j.'", "undefined name"}},
+      {"adt_reader ! t: tee ! event_log  t. ! x.", {"line 1, column 39: ", "'x.'", "undefined name", "names: t"}},
+      {"adt_reader ! t: tee ! event_log  t. x=1 ! gaze_csv_writer", {"line 1, column 37: ", "'t.'", "'x=1'"}},
+      {"adt_reader ! t: tee  adt_reader ! t. x=1", {"line 1, column 38: ", "'t.'", "'x=1'"}},
+      {"adt_reader ! t: tee  t. gaze_csv_writer", {"line 1, column 25: ", "'t.'", "'!'", "'gaze_csv_writer'"}},
+      {"adt_reader ! t: tee  t.", {"line 1, column 22: ", "'t.'", "'!'"}},
+      {"adt_reader ! t: ! event_log", {"line 1, column 14: ", "label 't:'", "no element type"}},
+      {"adt_reader ! t:", {"line 1, column 14: ", "label 't:'", "no element type"}},
+      {"adt_reader ! t: k=v", {"line 1, column 14: ", "label 't:'", "'k=v'"}},
+      {"", {"line 1, column 1: ", "no nodes"}},
+      {"adt_reader ! j.  j: tee ! j. ! event_log", {"line 1, column 30: ", "'!' after the join 'j.'"}},
+      {"adt_reader ! gaze_projector dataset_writer out=x",
+       {"line 1, column 29: ", "gaze_projector: expected key=value", "'dataset_writer'"}},
+      {"adt_reader ! 1x: tee", {"line 1, column 14: ", "bad label '1x:'"}},
+      {"a: adt_reader  b: event_log", {"line 1, column 19: ", "b: event_log", "linked to nothing"}},
+  };
+  for (const Case& c : line_cases) {
+    SCOPED_TRACE(c.text);
+    const std::string msg = config_error([&] { parse_graph_line(c.text); });
+    EXPECT_EQ(msg.rfind(c.expect[0], 0), 0u) << msg;
+    for (const auto& part : c.expect) EXPECT_TRUE(contains(msg, part)) << "'" << part << "' in: " << msg;
+  }
+  const std::vector<Case> file_cases = {
+      {"adt_reader path=rec\n! gaze_projector\n", {"g.graph:2:1: ", "'!'", "ends in '!'"}},
+      {"adt_reader path=rec !\n\n# end\n", {"g.graph:1:21: ", "adt_reader", "ends with '!'"}},
+      {"adt_reader path=rec ! t: tee ! event_log\n\nt. ! w: gaze_csv_writer file=\"a\n",
+       {"g.graph:3:25: ", "w: gaze_csv_writer", "unterminated quote"}},
+      {"adt_reader ! t: tee ! event_log\n t: dataset_writer\n",
+       {"g.graph:2:2: ", "name 't' used twice", "g.graph:1:17", "g.graph:2:5"}},
+      {"adt_reader ! t: tee ! event_log\nu. ! dataset_writer\n", {"g.graph:2:1: ", "'u.'", "undefined name"}},
+      {"adt_reader ! t: tee ! event_log\n  t.\n! dataset_writer\n", {"g.graph:2:3: ", "'t.'", "line ends"}},
+      {"adt_reader ! t:\n tee\n", {"g.graph:1:14: ", "label 't:'", "line ends"}},
+      {"# nothing\n\n   # here\n", {"g.graph:1:1: ", "no nodes"}},
+      {"adt_reader path=rec\ngaze_projector\n", {"g.graph:2:1: ", "gaze_projector", "linked to nothing"}},
+      {"adt_reader ! gaze_projector x=1 y=2 z=3 x=4\n", {"g.graph:1:41: ", "gaze_projector", "'x' given twice", "'x=1' at g.graph:1:29"}},
+      {"\n\nadt_reader ! event_log\n  k=v ! event_log\n", {"g.graph:4:3: ", "element 3", "'k=v'"}},
+  };
+  for (const Case& c : file_cases) {
+    SCOPED_TRACE(c.text);
+    const std::string msg = config_error([&] { parse_graph_text(c.text, "g.graph"); });
+    EXPECT_EQ(msg.rfind(c.expect[0], 0), 0u) << msg;
+    for (const auto& part : c.expect) EXPECT_TRUE(contains(msg, part)) << "'" << part << "' in: " << msg;
+  }
+}
+
+// A word after an element's parameters starts a new chain (gst-launch style) when something links
+// it; a lone one is reported as the parameter it probably was.
+TEST(GraphLanguage, BareWordStartsANewChain) {
+  GraphSpec g = parse_graph_line("adt_reader path=a ! j: gaze_projector ! event_log bvh_reader path=b ! j.");
+  ASSERT_EQ(g.nodes.size(), 4u);
+  EXPECT_EQ(g.nodes[3].type, "bvh_reader");
+  EXPECT_EQ(g.edges, E({{0, 1}, {1, 2}, {3, 1}}));
+  // Two independent pipelines in one graph.
+  GraphSpec two = parse_graph_line("adt_reader path=a ! event_log  bvh_reader path=b ! event_log");
+  EXPECT_EQ(two.edges, E({{0, 1}, {2, 3}}));
+  expect_round_trip(two);
+  std::string msg = config_error([] { parse_graph_line("adt_reader path=a ! event_log oops"); });
+  EXPECT_TRUE(contains(msg, "line 1, column 31: event_log: expected key=value")) << msg;
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 // primereach slurm curate on the real single-node Slurm cluster of scripts/slurm-cluster.sh, and
-// with --local: the dataset equals one curate byte for byte; a shard task killed with SIGKILL is
+// with --local, on twelve generated recordings of three formats (ADT, HOT3D, BVH): the dataset
+// equals one curate byte for byte, and so do the shards merged by hand; a shard task killed with SIGKILL is
 // resubmitted and redoes only its unfinished recordings; a rerun only verifies.
 // The cluster is started when not up (the script is idempotent) and left running; scripts/test.sh
 // stops it. Skips when slurm-wlm is not installed.
@@ -51,35 +52,46 @@ bool cluster_up() {
   return up;
 }
 
-/// Six generated recordings; `long_ones` are long enough (4 min) that a task can be killed while
-/// it works on them.
-const std::vector<std::string>& recordings(bool long_ones = false) {
-  static const auto make = [](bool l) {
-    std::vector<std::string> r;
-    for (int i = 0; i < 6; ++i)
-      r.push_back(test::scenario(fmt::format("slurm-rec{}{}", l ? "-long" : "", i), l ? 240 : 40, 4, 80 + i));
-    return r;
-  };
-  static const std::vector<std::string> short_recs = make(false), long_recs = make(true);
-  return long_ones ? long_recs : short_recs;
+/// Twelve generated recordings of three formats, FORMAT:PATH: six ADT folders, four HOT3D folders
+/// and two BVH files (40 s each).
+const std::string& mixed_paths() {
+  static const std::string paths = [] {
+    const std::string folder = test::temp_dir("slurm-mixed-recordings");
+    std::string s;
+    for (int i = 0; i < 12; ++i) {
+      sim::ScenarioOptions o;
+      o.duration_s = 40;
+      o.objects = 4;
+      o.seed = 80 + i;
+      o.layout = i < 6 ? sim::ScenarioLayout::kAdt : i < 10 ? sim::ScenarioLayout::kHot3d : sim::ScenarioLayout::kBvh;
+      s += fmt::format(" {}:{}", sim::layout_name(o.layout), test::scenario_in(folder, fmt::format("slurm-rec{}", i), o));
+    }
+    return s;
+  }();
+  return paths;
 }
 
-std::string paths(bool long_ones = false) {
-  std::string s;
-  for (const auto& r : recordings(long_ones)) s += " " + r;
-  return s;
+/// Six ADT recordings of 4 min: long enough that a task can be killed while it works on them.
+const std::string& long_paths() {
+  static const std::string paths = [] {
+    std::string s;
+    for (int i = 0; i < 6; ++i) s += " adt:" + test::scenario(fmt::format("slurm-rec-long{}", i), 240, 4, 80 + i);
+    return s;
+  }();
+  return paths;
 }
 
-std::string one_process(const std::string& dir, bool long_ones = false) {
+std::string one_process(const std::string& dir, const std::string& paths) {
   const std::string out = dir + "/one";
-  EXPECT_EQ(test::run_binary(fmt::format("curate --format adt{} --out {}", paths(long_ones), out), dir + "/one.log"), 0);
+  EXPECT_EQ(test::run_binary(fmt::format("curate{} --out {}", paths, out), dir + "/one.log"), 0)
+      << test::read_text(dir + "/one.log");
   return out;
 }
 
 TEST(SlurmCurate, LocalProcessesGiveTheOneProcessDataset) {
   const std::string dir = test::temp_dir("slurm-local");
-  const std::string one = one_process(dir);
-  ASSERT_EQ(test::run_binary(fmt::format("slurm curate --format adt{} --shards 3 --local 2 --out {}/ds", paths(), dir),
+  const std::string one = one_process(dir, mixed_paths());
+  ASSERT_EQ(test::run_binary(fmt::format("slurm curate{} --shards 3 --local 2 --out {}/ds", mixed_paths(), dir),
                              dir + "/local.log"),
             0)
       << test::read_text(dir + "/local.log");
@@ -89,17 +101,25 @@ TEST(SlurmCurate, LocalProcessesGiveTheOneProcessDataset) {
 TEST(SlurmCurate, AnArrayOnTheClusterGivesTheOneProcessDatasetAndARerunOnlyVerifies) {
   if (!cluster_up()) GTEST_SKIP() << "no Slurm here (slurm-wlm, munge; scripts/slurm-cluster.sh start)";
   const std::string dir = test::temp_dir("slurm-array");
-  const std::string one = one_process(dir);
-  const std::string cmd = fmt::format("slurm curate --format adt{} --shards 4 --poll-s 0.5 --out {}/ds", paths(), dir);
+  const std::string one = one_process(dir, mixed_paths());
+  const std::string cmd = fmt::format("slurm curate{} --shards 4 --poll-s 0.5 --out {}/ds", mixed_paths(), dir);
   ASSERT_EQ(test::run_binary(cmd, dir + "/slurm.log"), 0) << test::read_text(dir + "/slurm.log");
   test::expect_same_folder(one, dir + "/ds");
-  EXPECT_NE(test::read_text(dir + "/slurm.log").find("| all |"), std::string::npos);  // Table 1
+  const std::string table = test::read_text(dir + "/slurm.log");
+  for (const char* row : {"| all |", "| generated |", "| hot3d |", "| primereach |"})  // Table 1, three formats
+    EXPECT_NE(table.find(row), std::string::npos) << row << "\n" << table;
+  // The array's shard folders merged by hand, in another order, give the same bytes.
+  const std::string shards = dir + "/ds.work/shards";
+  ASSERT_EQ(test::run_binary(fmt::format("merge {0}/3 {0}/1 {0}/0 {0}/2 --out {1}/by-hand", shards, dir), dir + "/merge.log"),
+            0)
+      << test::read_text(dir + "/merge.log");
+  test::expect_same_folder(one, dir + "/by-hand");
   // Again: every task only verifies its units.
   ASSERT_EQ(test::run_binary(cmd, dir + "/slurm2.log"), 0) << test::read_text(dir + "/slurm2.log");
   test::expect_same_folder(one, dir + "/ds");
   for (int i = 0; i < 4; ++i) {
     const std::string log = test::read_text(fmt::format("{}/ds.work/logs/shard-{}.log", dir, i));
-    const auto last_run = log.rfind("of 6 recordings");
+    const auto last_run = log.rfind("of 12 recordings");
     ASSERT_NE(last_run, std::string::npos) << log;
     EXPECT_EQ(log.find(" curated (", last_run), std::string::npos) << "shard " << i << " curated again:\n" << log;
   }
@@ -108,10 +128,10 @@ TEST(SlurmCurate, AnArrayOnTheClusterGivesTheOneProcessDatasetAndARerunOnlyVerif
 TEST(SlurmCurate, AKilledTaskIsResubmittedAndRedoesOnlyItsUnfinishedRecordings) {
   if (!cluster_up()) GTEST_SKIP() << "no Slurm here (slurm-wlm, munge; scripts/slurm-cluster.sh start)";
   const std::string dir = test::temp_dir("slurm-kill");
-  const std::string one = one_process(dir, true);
+  const std::string one = one_process(dir, long_paths());
   // One shard holds all six recordings; its task is killed once one of them is complete.
-  const std::string cmd = fmt::format("exec {} slurm curate --format adt{} --shards 1 --poll-s 0.5 --out {}/ds > {}/slurm.log 2>&1",
-                                      PR_BINARY, paths(true), dir, dir);
+  const std::string cmd = fmt::format("exec {} slurm curate{} --shards 1 --poll-s 0.5 --out {}/ds > {}/slurm.log 2>&1",
+                                      PR_BINARY, long_paths(), dir, dir);
   pid_t pid = ::fork();
   if (pid == 0) {
     ::execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));

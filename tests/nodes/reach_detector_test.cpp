@@ -157,6 +157,39 @@ TEST(ReachDetector, OneReachAndRestGivesOneEvent) {
   }
 }
 
+// The same reach seen as a device stream: head pose and world-frame wrists, no body.
+std::vector<Envelope> hands_stream(StreamId id, double rate, double seconds, const std::function<BodyPose(double)>& body) {
+  std::vector<Envelope> out;
+  StreamInfo info;
+  info.dataset = "mps";
+  info.recording = fmt::format("hands{}", id);
+  info.has_hands = true;
+  out.push_back(env(info, id, 0));
+  const int n = static_cast<int>(std::lround(seconds * rate));
+  for (int k = 0; k < n; ++k) {
+    const double t = k / rate;
+    const BodyPose j = body(t);
+    PoseBatch head;
+    head.samples.push_back({s_to_ns(t), Pose{}});
+    head.samples.back().world_T_device.t = j[0] + Vec3(0, 0.65, 0);
+    out.push_back(env(std::move(head), id, s_to_ns(t)));
+    HandBatch h;
+    h.samples.push_back({s_to_ns(t), j[kLW], j[kRW], j[kLW], j[kRW], true, true, false});
+    out.push_back(env(std::move(h), id, s_to_ns(t)));
+  }
+  out.push_back(env(EndOfStream{info.recording, false, {}}, id, s_to_ns(seconds)));
+  return out;
+}
+
+TEST(ReachDetector, BodiesOnlyIgnoresStreamsWithoutABody) {
+  Move m{kRW, 1.0, 0.8, Vec3(-0.2, 0.8, 0), Vec3(-0.2, 1.1, 0.5)};
+  Params bodies_only;
+  bodies_only.set("bodies_only", "true");
+  EXPECT_EQ(events_of(run(hands_stream(1, 30, 3.0, body_with({m})))).size(), 1u);  // hands alone: a reach
+  EXPECT_EQ(events_of(run(hands_stream(1, 30, 3.0, body_with({m})), bodies_only)).size(), 0u);
+  EXPECT_EQ(events_of(run(stream(1, 30, 3.0, body_with({m})), bodies_only)).size(), 1u);  // mocap still counts
+}
+
 TEST(ReachDetector, ArmSwingWhileWalkingGivesNoEvent) {
   for (double rate : {30.0, 120.0}) {
     SCOPED_TRACE(rate);

@@ -1,14 +1,22 @@
 // The scenario generator writes the situations it claims, read back through the ADT reader as a
 // user's curation would: hover set-downs, regrasps, glances before the lift, bounded pose jitter.
+// Its other layouts are the same scene: HOT3D (Z up, time code, wrists, its own object library) and
+// BVH (the body alone), each curated with its own --format.
 #include "nodes/sim/scenario.hpp"
 
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
 #include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
 
 #include "nodes/adt_reader.hpp"
 #include "nodes/algo/intersect.hpp"
+#include "nodes/bvh_reader.hpp"
 #include "nodes/gaze_projector.hpp"
+#include "nodes/hot3d_reader.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
 
@@ -164,11 +172,262 @@ TEST(Scenario, AGlanceMeetsThePlaceBeforeTheLiftAndIsNotAPrime) {
     EXPECT_TRUE(met);
     EXPECT_TRUE(e.primed_before_lift);
     // The ground truth's prime, if any, lies after the lift.
-    if (e.primed) EXPECT_GE(e.t_prime, e.t_lift);
+    if (e.primed) {
+      EXPECT_GE(e.t_prime, e.t_lift);
+    }
     before_lift_only += !e.primed;
   }
   EXPECT_GE(glances, 4);
   EXPECT_GE(before_lift_only, 2);
+}
+
+// ---------------------------------------------------------------------------- other layouts
+
+sim::ScenarioOptions small(std::uint64_t seed, sim::ScenarioLayout layout = sim::ScenarioLayout::kAdt) {
+  sim::ScenarioOptions o;
+  o.duration_s = 40;
+  o.objects = 4;
+  o.seed = seed;
+  o.layout = layout;
+  return o;
+}
+
+Vec3 zup(const Vec3& p) { return {p.x(), -p.z(), p.y()}; }
+
+std::vector<Envelope> read_projected(std::vector<Recording> recs) {
+  std::vector<std::unique_ptr<Node>> nodes;
+  nodes.push_back(std::make_unique<GazeProjector>());
+  return test::run_nodes(test::read_all(recs.at(0)), std::move(nodes));
+}
+
+TEST(Scenario, TheHot3dLayoutIsTheAdtSceneTurnedZUpOnHot3dsClocks) {
+  const std::string root = test::temp_dir("scenario-hot3d-reader");
+  const std::string adt = test::scenario_in(root, "rec_adt", small(1));
+  const std::string hot = test::scenario_in(root, "rec_hot3d", small(1, sim::ScenarioLayout::kHot3d));
+  // The reader's clock alignment recovers the time-code offset exactly.
+  double residual = 1;
+  EXPECT_EQ(estimate_timecode_offset(hot + "/headset_trajectory.csv", hot + "/mps/slam/closed_loop_trajectory.csv", &residual),
+            sim::kHot3dTimeCodeOffsetNs);
+  EXPECT_EQ(residual, 0);
+
+  Params pa, ph;
+  pa.set("path", adt);
+  ph.set("path", hot);
+  auto hot_recs = open_hot3d(ph);
+  ASSERT_EQ(hot_recs.size(), 1u);
+  EXPECT_EQ(hot_recs[0].info.world_up, 'z');
+  const auto a = read_projected(open_adt(pa)), h = read_projected(std::move(hot_recs));
+  EXPECT_TRUE(test::payloads<ErrorReport>(h).empty());
+  // Names from the recording's own object library.
+  const auto catalogue = test::payloads<ObjectInfoBatch>(h);
+  ASSERT_EQ(catalogue.size(), 1u);
+  std::set<std::string> names;
+  for (const auto& o : catalogue[0]->objects) names.insert(o.name);
+  EXPECT_EQ(names, (std::set<std::string>{"object_00", "object_01", "object_02", "object_03"}));
+
+  // Gaze rays: the ADT rays turned Z up, at the same device times.
+  const auto ra = test::samples<GazeRayBatch>(a), rh = test::samples<GazeRayBatch>(h);
+  ASSERT_EQ(ra.size(), rh.size());
+  ASSERT_GT(ra.size(), 1000u);
+  for (std::size_t i = 0; i < ra.size(); ++i) {
+    ASSERT_EQ(ra[i].t, rh[i].t);
+    ASSERT_LT((zup(ra[i].origin) - rh[i].origin).norm(), 1e-9) << i;
+    ASSERT_LT((zup(ra[i].dir) - rh[i].dir).norm(), 1e-9) << i;
+  }
+  // Objects: the same rows on the device clock, origin at the box centre, turned Z up.
+  std::map<std::uint64_t, Vec3> centre;
+  for (const auto* c : test::payloads<ObjectInfoBatch>(a))
+    for (const auto& o : c->objects) centre[o.uid] = 0.5 * (o.box_min + o.box_max);
+  const auto oa = test::samples<ObjectStateBatch>(a), oh = test::samples<ObjectStateBatch>(h);
+  ASSERT_EQ(oa.size(), oh.size());
+  for (std::size_t i = 0; i < oa.size(); ++i) {
+    ASSERT_EQ(oa[i].t, oh[i].t);
+    ASSERT_EQ(oa[i].uid, oh[i].uid);
+    ASSERT_LT((zup(oa[i].world_T_object.apply(centre.at(oa[i].uid))) - oh[i].world_T_object.t).norm(), 1e-9) << i;
+  }
+  // Hands: the body's wrists (SMPL 20 left, 21 right) at the body's times.
+  const auto body = test::samples<BodyBatch>(a);
+  const auto hands = test::samples<HandBatch>(h);
+  ASSERT_EQ(body.size(), hands.size());
+  for (std::size_t i = 0; i < body.size(); ++i) {
+    ASSERT_EQ(body[i].t, hands[i].t);
+    ASSERT_TRUE(hands[i].left_valid && hands[i].right_valid);
+    ASSERT_LT((zup(body[i].joints[20]) - hands[i].left_wrist).norm(), 1e-9) << i;
+    ASSERT_LT((zup(body[i].joints[21]) - hands[i].right_wrist).norm(), 1e-9) << i;
+  }
+  // The ground truth: the same events, boxes in the Z-up frame, said so in the file.
+  const auto ta = sim::read_ground_truth(adt), th = sim::read_ground_truth(hot);
+  ASSERT_EQ(ta.size(), th.size());
+  for (std::size_t i = 0; i < ta.size(); ++i) {
+    EXPECT_EQ(ta[i].t_event, th[i].t_event);
+    EXPECT_EQ(ta[i].t_prime, th[i].t_prime);
+    const Target& x = ta[i].target;
+    EXPECT_EQ(th[i].target.min, Vec3(x.min.x(), -x.max.z(), x.min.y()));
+    EXPECT_EQ(th[i].target.max, Vec3(x.max.x(), -x.min.z(), x.max.y()));
+  }
+  const auto truth = nlohmann::json::parse(test::read_text(hot + "/ground_truth.json"));
+  EXPECT_EQ(truth.at("world_up"), "z");
+  EXPECT_EQ(truth.at("layout"), "hot3d");
+  EXPECT_EQ(truth.at("time_code_offset_ns").get<TimeNs>(), sim::kHot3dTimeCodeOffsetNs);
+}
+
+TEST(Scenario, Hot3dRecordingsSideBySideEachReadTheirOwnObjectLibrary) {
+  // Generated recordings share a folder; a library next to them (the HOT3D download's place) is
+  // not theirs.
+  const std::string root = test::temp_dir("scenario-hot3d-side-by-side");
+  test::write_text(root + "/object_library/instance.json", R"({"100000007919": {"instance_name": "decoy"}})");
+  auto o = small(2, sim::ScenarioLayout::kHot3d);
+  const std::string four = test::scenario_in(root, "four", o);
+  o.objects = 5;
+  const std::string five = test::scenario_in(root, "five", o);
+  for (const auto& [dir, n] : {std::pair{four, 4}, std::pair{five, 5}}) {
+    Params p;
+    p.set("path", dir);
+    auto recs = open_hot3d(p);
+    const auto catalogue = test::payloads<ObjectInfoBatch>(recs.at(0).preamble);
+    ASSERT_EQ(catalogue.size(), 1u) << dir;
+    ASSERT_EQ(catalogue[0]->objects.size(), static_cast<std::size_t>(n)) << dir;
+    for (const auto& x : catalogue[0]->objects) EXPECT_NE(x.name, "decoy");
+  }
+  // object_library= still wins.
+  Params p;
+  p.set("path", four);
+  p.set("object_library", root + "/object_library");
+  auto recs = open_hot3d(p);
+  const auto catalogue = test::payloads<ObjectInfoBatch>(recs.at(0).preamble);
+  ASSERT_EQ(catalogue.size(), 1u);
+  ASSERT_EQ(catalogue[0]->objects.size(), 1u);
+  EXPECT_EQ(catalogue[0]->objects[0].name, "decoy");
+}
+
+// Every event a curated folder reports: kept (index.json) or dropped (discarded.csv).
+struct Curated {
+  struct Seq {
+    std::uint64_t uid;
+    std::string action;
+    double t_event, t_prime;
+    bool has_motion;
+  };
+  std::vector<Seq> sequences;
+  struct Dropped {
+    std::string action, reason;
+    double t_event;
+  };
+  std::vector<Dropped> discarded;
+  std::map<std::string, int> events;                           // per action, kept + dropped
+};
+
+Curated curate(const std::string& format, const std::string& path, const std::string& out) {
+  Curated c;
+  EXPECT_EQ(test::run_binary(fmt::format("curate --format {} {} --out {}", format, path, out), out + ".log"), 0)
+      << test::read_text(out + ".log");
+  const auto index = nlohmann::json::parse(test::read_text(out + "/index.json"));
+  for (const auto& s : index.at("sequences")) {
+    c.sequences.push_back({s.value("object_uid", std::uint64_t{0}), s.at("action").get<std::string>(),
+                           s.at("t_event").get<double>(), s.at("t_prime").get<double>(), s.at("has_motion").get<bool>()});
+    ++c.events[c.sequences.back().action];
+  }
+  for (const auto& f : test::discarded_rows(out)) {
+    c.discarded.push_back({f.at(3), f.at(6), std::stod(f.at(4))});
+    ++c.events[f.at(3)];
+  }
+  return c;
+}
+
+TEST(Scenario, AHot3dLayoutCuratesToTheAdtLayoutsEvents) {
+  const std::string root = test::temp_dir("scenario-hot3d-curate");
+  const std::string adt = test::scenario_in(root, "adt", small(1));
+  const std::string hot = test::scenario_in(root, "hot3d", small(1, sim::ScenarioLayout::kHot3d));
+  const Curated a = curate("adt", adt, root + "/ds-adt"), h = curate("hot3d", hot, root + "/ds-hot3d");
+  // The same picks and puts (kept + discarded).
+  EXPECT_EQ(a.events, h.events);
+  EXPECT_GE(a.events.at("pick"), 2);
+  EXPECT_GE(a.events.at("put"), 2);
+  // HOT3D's point targets (the box centres) prime no event the boxes would not: every HOT3D sequence
+  // is an ADT sequence, at the same t_event (within a frame) and no earlier prime. Seed 1 loses none.
+  ASSERT_FALSE(h.sequences.empty());
+  EXPECT_EQ(h.sequences.size(), a.sequences.size());
+  for (const auto& s : h.sequences) {
+    EXPECT_FALSE(s.has_motion);  // HOT3D has no body
+    const Curated::Seq* match = nullptr;
+    for (const auto& x : a.sequences)
+      if (x.uid == s.uid && x.action == s.action && std::abs(x.t_event - s.t_event) <= 1.0 / 30) match = &x;
+    ASSERT_NE(match, nullptr) << s.action << " at " << s.t_event;
+    EXPECT_GE(s.t_prime, match->t_prime - 1e-6);
+    EXPECT_LE(s.t_prime, match->t_prime + 1.0 / 30);
+  }
+}
+
+TEST(Scenario, ABvhLayoutIsTheBodyAndCuratesByReaches) {
+  const std::string root = test::temp_dir("scenario-bvh");
+  const std::string adt = test::scenario_in(root, "adt", small(6));
+  const std::string bvh = test::scenario_in(root, "body", small(6, sim::ScenarioLayout::kBvh));
+  EXPECT_EQ(bvh, root + "/body.bvh");
+  // The ADT layout's body (its frames 4.3 ms later: interpolated to the BVH's instants), Y up,
+  // metres, as a primereach skeleton.
+  Params pa, pb;
+  pa.set("path", adt);
+  pb.set("path", bvh);
+  auto recs = open_bvh(pb);
+  ASSERT_EQ(recs.size(), 1u);
+  EXPECT_EQ(recs[0].info.dataset, "primereach");
+  const auto b = test::samples<BodyBatch>(test::read_all(recs[0]));
+  auto adt_recs = open_adt(pa);
+  const auto a = test::samples<BodyBatch>(test::read_all(adt_recs.at(0)));
+  ASSERT_EQ(b.size(), 1200u);
+  ASSERT_EQ(a.size(), 1199u);
+  // BVH keeps one length per bone; the generator's thighs stretch with the walking bob (±1.5 cm:
+  // the pelvis bobs, the knees do not), so the legs come back within 2 cm, the rest within 5 mm.
+  double legs = 0, rest = 0;
+  for (std::size_t k = 1; k < a.size(); ++k) {
+    const double w = 1 - 4.3e-3 * 30;  // BVH frame k lies this far from ADT frame k − 1 toward k
+    for (int j = 0; j < kBodyJoints; ++j) {
+      const double e = (a[k - 1].joints[j] + w * (a[k].joints[j] - a[k - 1].joints[j]) - b[k].joints[j]).norm();
+      double& worst = (j == 4 || j == 5 || j == 7 || j == 8 || j == 10 || j == 11) ? legs : rest;
+      worst = std::max(worst, e);
+    }
+  }
+  EXPECT_LT(legs, 0.02);
+  EXPECT_LT(rest, 0.005);
+
+  // Curated as mocap: the reach detector finds one reach per pick and per put (the wrist coming to
+  // rest at the object: ~0.3 s before a lift, just after a set-down). The head-forward gaze proxy
+  // primes only some (the eyes look 15-30° below the head, as input-formats.md §5 flags).
+  const Curated c = curate("bvh", bvh, root + "/ds");
+  const auto truth = sim::read_ground_truth(adt);
+  std::vector<double> reaches;
+  for (const auto& s : c.sequences) reaches.push_back(s.t_event);
+  for (const auto& d : c.discarded) {
+    EXPECT_EQ(d.reason, "not primed");
+    reaches.push_back(d.t_event);
+  }
+  EXPECT_EQ(c.events.size(), 1u);  // picks only: a reach has no put
+  EXPECT_EQ(c.events.begin()->first, "pick");
+  EXPECT_EQ(c.events.begin()->second, static_cast<int>(truth.size()));
+  EXPECT_GE(c.sequences.size(), 1u);
+  for (const auto& s : c.sequences) EXPECT_TRUE(s.has_motion);
+  for (const auto& e : truth) {
+    const double te = ns_to_s(e.t_event - sim::kScenarioClockStartNs);  // the BVH's clock starts there
+    int near = 0;
+    for (double t : reaches) near += std::abs(t - te) < 0.5;
+    EXPECT_EQ(near, 1) << to_string(e.action) << " at " << te << " s";
+  }
+}
+
+TEST(Scenario, TheCommandWritesEachLayoutAsTheLibraryDoes) {
+  const std::string root = test::temp_dir("scenario-cmd");
+  for (const char* as : {"adt", "hot3d", "bvh"}) {
+    SCOPED_TRACE(as);
+    const auto o = small(4, sim::parse_layout(as));
+    const std::string lib = test::scenario_in(root + "/lib", "rec", o);
+    const std::string cmd = root + "/cmd/" + (o.layout == sim::ScenarioLayout::kBvh ? "rec.bvh" : "rec");
+    ASSERT_EQ(test::run_binary(fmt::format("scenario --as {} --out {} --duration 40 --objects 4 --seed 4", as, cmd),
+                               root + "/" + as + ".log"),
+              0);
+    if (o.layout == sim::ScenarioLayout::kBvh) EXPECT_TRUE(test::read_text(lib) == test::read_text(cmd));
+    else test::expect_same_folder(lib, cmd);
+  }
+  EXPECT_NE(test::run_binary("scenario --as vrs --out " + root + "/x", root + "/bad.log"), 0);
 }
 
 }  // namespace

@@ -1,7 +1,12 @@
 // zmq_sink → zmq_source: a graph edge across processes (here: threads of one process, over TCP).
 #include <gtest/gtest.h>
 
+#include <arpa/inet.h>
 #include <chrono>
+#include <map>
+#include <netinet/in.h>
+#include <set>
+#include <sys/socket.h>
 #include <thread>
 #include <unistd.h>
 #include <zmq.hpp>
@@ -141,6 +146,157 @@ TEST(ZmqLink, ASilentLinkTimesOut) {
   ASSERT_EQ(got.size(), 1u);
   ASSERT_NE(got[0].get<ErrorReport>(), nullptr);
   EXPECT_NE(got[0].get<ErrorReport>()->message.find("no message"), std::string::npos);
+}
+
+// The wire of a link (codec.hpp): header field 7 names the sender; control messages stay out of graphs.
+TEST(ZmqLink, TheLinkFieldAndControlMessagesRoundTrip) {
+  const Envelope e = make_envelope(3, 7, 11, GazeRayBatch{std::vector<GazeRay>(2)});
+  const auto plain = encode(e), linked = encode(e, 0xabcdef0123456789ull);
+  std::uint64_t link = 1;
+  EXPECT_EQ(decode_header(plain.header, link), decode_header(linked.header));
+  EXPECT_EQ(link, 0u);  // no field 7: an anonymous sender
+  decode_header(linked.header, link);
+  EXPECT_EQ(link, 0xabcdef0123456789ull);
+  EXPECT_EQ(plain.payload, linked.payload);
+  EXPECT_EQ(decode(linked.header, linked.payload).header, e.header);  // readers of 7 fields ignore it
+
+  LinkControl hello;
+  hello.name = "s1";
+  hello.host = "h";
+  hello.pid = 42;
+  hello.heartbeat_s = 0.5;
+  const auto m = encode_link_control(kLinkHello, 9, hello);
+  const Header h = decode_header(m.header, link);
+  EXPECT_TRUE(is_link_control(h.type));
+  EXPECT_EQ(link, 9u);
+  const LinkControl back = decode_link_control(m.payload);
+  EXPECT_EQ(back.name, "s1");
+  EXPECT_EQ(back.host, "h");
+  EXPECT_EQ(back.pid, 42);
+  EXPECT_EQ(back.heartbeat_s, 0.5);
+  EXPECT_THROW(decode(m.header, m.payload), DecodeError);  // never an envelope
+}
+
+// Fan-in: each sender numbers its streams 1 and 2; the receiver keeps them apart.
+TEST(ZmqLink, FanInCountsEachSenderAndKeepsItsStreamsApart) {
+  const std::string ep = test::free_tcp_endpoint();
+  Params sp = params(ep);
+  sp.set("producers", "3");
+  ZmqSource src(sp);
+  std::vector<std::thread> senders;
+  for (const std::string name : {"a", "b", "c"}) {
+    senders.emplace_back([&, name] {
+      Params kp = params(ep);
+      kp.set("name", name);
+      ZmqSink sink(kp);
+      Null null;
+      for (StreamId s = 1; s <= 2; ++s) {
+        StreamInfo info;
+        info.dataset = "test";
+        info.recording = name + std::to_string(s);
+        sink.process(make_envelope(s, 0, 0, info), null);
+      }
+      for (std::uint64_t i = 0; i < 40; ++i) {
+        const StreamId s = 1 + i % 2;
+        sink.process(make_envelope(s, 1 + i / 2, static_cast<TimeNs>(i), GazeRayBatch{std::vector<GazeRay>(1)}), null);
+      }
+      for (StreamId s = 1; s <= 2; ++s) sink.process(make_envelope(s, 21, 0, EndOfStream{name + std::to_string(s), false, {}}), null);
+      sink.finish(null);
+    });
+  }
+  auto got = drain(src);
+  for (auto& t : senders) t.join();
+  std::map<StreamId, std::string> recording;  // output stream → its recording
+  std::map<StreamId, int> rays, ends;
+  for (const auto& e : got) {
+    ASSERT_EQ(e.get<ErrorReport>(), nullptr) << e.get<ErrorReport>()->where << ": " << e.get<ErrorReport>()->message;
+    if (const auto* info = e.get<StreamInfo>()) {
+      EXPECT_FALSE(recording.count(e.header.stream)) << "two recordings on stream " << e.header.stream;
+      recording[e.header.stream] = info->recording;
+    }
+    if (e.get<GazeRayBatch>()) ++rays[e.header.stream];
+    if (const auto* eos = e.get<EndOfStream>()) {
+      ++ends[e.header.stream];
+      EXPECT_EQ(eos->recording, recording[e.header.stream]);  // the end belongs to its own stream
+    }
+  }
+  ASSERT_EQ(recording.size(), 6u);
+  std::set<std::string> names;
+  for (const auto& [stream, rec] : recording) {
+    names.insert(rec);
+    EXPECT_EQ(rays[stream], 20) << rec;
+    EXPECT_EQ(ends[stream], 1) << rec;
+  }
+  EXPECT_EQ(names, (std::set<std::string>{"a1", "a2", "b1", "b2", "c1", "c2"}));
+}
+
+// A sender whose graph stalls (here: sleeps) keeps its link alive with heartbeats.
+TEST(ZmqLink, HeartbeatsKeepAStalledSenderAlive) {
+  const std::string ep = test::free_tcp_endpoint();
+  Params sp = params(ep);
+  sp.set("peer_timeout_s", "1");
+  ZmqSource src(sp);
+  std::thread sender([&] {
+    Params kp = params(ep);
+    kp.set("heartbeat_s", "0.2");
+    ZmqSink sink(kp);
+    Null null;
+    sink.process(make_envelope(1, 0, 0, GazeRayBatch{std::vector<GazeRay>(1)}), null);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+    sink.process(make_envelope(1, 1, 0, GazeRayBatch{std::vector<GazeRay>(1)}), null);
+    sink.finish(null);
+  });
+  auto got = drain(src);
+  sender.join();
+  ASSERT_EQ(got.size(), 2u);
+  for (const auto& e : got) EXPECT_NE(e.get<GazeRayBatch>(), nullptr);
+}
+
+// A sender that stops without its end of link is named in a fatal error, and the link ends.
+TEST(ZmqLink, ASenderThatGoesSilentIsNamedAndTheLinkEnds) {
+  const std::string ep = test::free_tcp_endpoint();
+  Params sp = params(ep, 30);
+  sp.set("producers", "2");
+  sp.set("peer_timeout_s", "1");
+  ZmqSource src(sp);
+  std::thread fine([&] {
+    Params kp = params(ep);
+    kp.set("name", "fine");
+    ZmqSink sink(kp);
+    Null null;
+    sink.process(make_envelope(1, 0, 0, GazeRayBatch{std::vector<GazeRay>(1)}), null);
+    sink.finish(null);
+  });
+  std::thread quiet([&] {
+    Params kp = params(ep);
+    kp.set("name", "quiet");
+    kp.set("heartbeat_s", "0.2");
+    ZmqSink sink(kp);
+    Null null;
+    StreamInfo info;
+    info.dataset = "test";
+    info.recording = "quiet-rec";
+    sink.process(make_envelope(1, 0, 0, info), null);
+    for (std::uint64_t i = 1; i <= 3; ++i) sink.process(make_envelope(1, i, 0, GazeRayBatch{std::vector<GazeRay>(1)}), null);
+    // No finish: the sink goes away as a killed process's would (no end of link, no heartbeats).
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  auto got = drain(src);
+  fine.join();
+  quiet.join();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0);
+  ASSERT_FALSE(got.empty());
+  const auto* err = got.back().get<ErrorReport>();
+  ASSERT_NE(err, nullptr);
+  EXPECT_TRUE(err->fatal);
+  EXPECT_NE(err->where.find("sender quiet"), std::string::npos) << err->where;
+  EXPECT_NE(err->message.find("taken for dead"), std::string::npos) << err->message;
+  EXPECT_NE(err->message.find("its stream 1:seq 3"), std::string::npos) << err->message;
+  EXPECT_NE(err->message.find("test/quiet-rec"), std::string::npos) << err->message;
+  EXPECT_NE(err->message.find("1 of 2 senders had ended"), std::string::npos) << err->message;
+  int rays = 0;
+  for (const auto& e : got) rays += e.get<GazeRayBatch>() != nullptr;
+  EXPECT_EQ(rays, 4);  // fine's one and quiet's three: what arrived is passed on
 }
 
 }  // namespace

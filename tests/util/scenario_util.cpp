@@ -22,7 +22,12 @@ std::string scenario(const std::string& name, double seconds, int objects, std::
 }
 
 std::string scenario(const std::string& name, sim::ScenarioOptions options) {
-  options.out_dir = fs::path(temp_dir("scenarios-" + name)) / name;
+  return scenario_in(temp_dir("scenarios-" + name), name, std::move(options));
+}
+
+std::string scenario_in(const std::string& folder, const std::string& name, sim::ScenarioOptions options) {
+  const bool bvh = options.layout == sim::ScenarioLayout::kBvh;
+  options.out_dir = fs::path(folder) / (bvh ? name + ".bvh" : name);
   sim::write_scenario(options);
   return options.out_dir;
 }

@@ -1,9 +1,12 @@
 #include "test_util.hpp"
 
+#include <arpa/inet.h>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include "nodes/io/npy.hpp"
@@ -63,6 +66,34 @@ std::string read_text(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+std::vector<std::vector<std::string>> discarded_rows(const std::string& dataset_dir) {
+  std::istringstream csv(read_text(dataset_dir + "/discarded.csv"));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "dataset,recording,key,action,t_event_s,stage,reason,window_start_s") << dataset_dir;
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    rows.push_back(std::move(f));
+  }
+  return rows;
+}
+
+std::string free_tcp_endpoint() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof a;
+  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+    throw std::runtime_error("no free port");
+  ::close(fd);
+  return "tcp://127.0.0.1:" + std::to_string(ntohs(a.sin_port));
 }
 
 }  // namespace pr::test

@@ -45,20 +45,24 @@ Envelope env(T&& body, StreamId stream = 1, TimeNs t = 0) {
   return make_envelope(stream, 0, t, std::forward<T>(body));
 }
 
-/// Runs f and returns the DataError's what(); fails the test if nothing, or something else, is thrown.
-template <class F>
-std::string data_error(F&& f) {
+/// Runs f and returns the Error's what(); fails the test if nothing, or something else, is thrown.
+template <class Error, class F>
+std::string error_of(F&& f, const char* name) {
   try {
     f();
-  } catch (const DataError& e) {
+  } catch (const Error& e) {
     return e.what();
   } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a DataError: " << e.what();
+    ADD_FAILURE() << "not a " << name << ": " << e.what();
     return {};
   }
-  ADD_FAILURE() << "no DataError thrown";
+  ADD_FAILURE() << "no " << name << " thrown";
   return {};
 }
+template <class F>
+std::string data_error(F&& f) { return error_of<DataError>(std::forward<F>(f), "DataError"); }
+template <class F>
+std::string config_error(F&& f) { return error_of<ConfigError>(std::forward<F>(f), "ConfigError"); }
 
 inline bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
@@ -69,5 +73,11 @@ std::vector<BodyPose> humanml3d_clip();
 
 void write_text(const std::string& path, const std::string& text);
 std::string read_text(const std::string& path);
+
+/// The rows of a dataset's discarded.csv (after its header), split at commas (no field is quoted).
+std::vector<std::vector<std::string>> discarded_rows(const std::string& dataset_dir);
+
+/// A TCP endpoint on 127.0.0.1 whose port was free a moment ago (the kernel's pick).
+std::string free_tcp_endpoint();
 
 }  // namespace pr::test
