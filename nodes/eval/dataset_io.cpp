@@ -44,6 +44,13 @@ DatasetIndex read_index(const std::string& dir) {
       const auto c = s.at("target").at("center").get<std::vector<double>>();
       if (c.size() != 3) throw DataError(where, "target.center is not 3 numbers");
       e.target = Vec3(c[0], c[1], c[2]);
+      if (const json& t = s.at("target"); t.contains("min") && t.contains("max")) {
+        const auto lo = t.at("min").get<std::vector<double>>(), hi = t.at("max").get<std::vector<double>>();
+        if (lo.size() != 3 || hi.size() != 3) throw DataError(where, "target.min/max are not 3 numbers");
+        e.target_has_box = true;
+        e.target_min = Vec3(lo[0], lo[1], lo[2]);
+        e.target_max = Vec3(hi[0], hi[1], hi[2]);
+      }
       e.joints = s.value("joints", "");
       e.gaze = s.value("gaze", "");
       e.features = s.value("features", "");

@@ -16,6 +16,8 @@ struct IndexEntry {
   std::string id, dataset, recording, action, split, frame;
   int n_frames = 0, prime_frame = 0;
   Vec3 target = Vec3::Zero();
+  bool target_has_box = false;                     // the object's box, when index.json has one
+  Vec3 target_min = Vec3::Zero(), target_max = Vec3::Zero();
   std::string joints, gaze, features, conditions;  // relative paths; empty when absent
   std::string text;                                // the caption
 };

@@ -83,11 +83,14 @@ bool prime_success(const PrimeTrace& trace, int prime_frame, const MetricParams&
   return false;
 }
 
-bool reach_success(const Motion& pred, const Vec3& o, const MetricParams& p) {
-  double best = std::numeric_limits<double>::infinity();
-  for (const BodyPose& f : pred) best = std::min({best, (f[kLeftWrist] - o).norm(), (f[kRightWrist] - o).norm()});
-  return best <= p.reach_m;
+int first_reach_frame(const Motion& pred, const Vec3& o, const MetricParams& p) {
+  for (std::size_t t = 0; t < pred.size(); ++t)
+    if (std::min((pred[t][kLeftWrist] - o).norm(), (pred[t][kRightWrist] - o).norm()) <= p.reach_m)
+      return static_cast<int>(t);
+  return -1;
 }
+
+bool reach_success(const Motion& pred, const Vec3& o, const MetricParams& p) { return first_reach_frame(pred, o, p) >= 0; }
 
 bool location_error(const Motion& pred, const Motion& gt, const MetricParams& p) {
   require_same_length(pred, gt);

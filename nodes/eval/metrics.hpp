@@ -58,6 +58,8 @@ PrimeTrace prime_trace(const HeadRays& rays, const Vec3& o, double fps);
 bool prime_success(const PrimeTrace& trace, int prime_frame, const MetricParams& p);
 /// §2: min over frames and both wrists (20, 21) of the distance to o is ≤ reach_m.
 bool reach_success(const Motion& pred, const Vec3& o, const MetricParams& p);
+/// The first frame at which either wrist is within reach_m of o (the "reach moment"); −1 if none.
+int first_reach_frame(const Motion& pred, const Vec3& o, const MetricParams& p);
 /// §3: the final pelvis is ≥ loc_err_m from the ground truth's in the ground plane.
 bool location_error(const Motion& pred, const Motion& gt, const MetricParams& p);
 /// §4: mean joint error of the last frame, and over all frames (metres; no alignment).
