@@ -83,6 +83,7 @@ async function main() {
       for (let i = 0; i < a.bench; ++i) {
         const page = await open();
         report.loads_ms.push(await page.evaluate(() => window.primereach.readyMs));
+        (report.timings = report.timings || []).push(await page.evaluate(() => window.primereach.timings));
         report.sequences = await page.evaluate(() => window.primereach.sequences().length);
         await page.close();
       }

@@ -70,7 +70,9 @@ function metricClass(m, v) {
   return v === m.good ? 'yes' : 'no';
 }
 
+const timings = { script_start: performance.now() };
 const data = JSON.parse($('pr-data').textContent);
+timings.data_parsed = performance.now();
 const methods = data.methods.map((m, i) => ({ ...m, index: i, color: COLORS[i % COLORS.length] }));
 const fps = data.fps || 20;
 
@@ -530,8 +532,11 @@ window.primereach = {
 setupList();
 setupControls();
 renderList();
+timings.list = performance.now();
 if (ui.visible.length) select(ui.visible[0].id);
 else if (data.sequences.length) select(data.sequences[0].id);
+timings.first_draw = performance.now();
 requestAnimationFrame(tick);
+window.primereach.timings = timings;
 window.primereach.readyMs = performance.now();
 window.primereach.ready = true;
