@@ -122,6 +122,18 @@ async function main() {
       await pr(() => window.primereach.setOverlay(true));
       await pr((k) => window.primereach.setFrame(k), Math.floor((second.n_frames - 1) / 2));
       await page.screenshot({ path: report.screenshots[1] });
+      // keyboard shortcuts, as a user presses them
+      await pr(() => { window.primereach.setOverlay(false); window.primereach.setFrame(0); });
+      const keys = {};
+      for (const [name, key] of [['right', 'ArrowRight'], ['faster', ']'], ['overlay', 'o'], ['help', '?']]) {
+        await page.keyboard.press(key);
+        keys[name] = await pr(() => ({ ...window.primereach.state(), marks: undefined,
+          help: document.getElementById('help').classList.contains('open') }));
+      }
+      await page.keyboard.press(' ');
+      await page.waitForTimeout(400);
+      keys.played = await pr(() => window.primereach.state());
+      report.keys = keys;
       await page.close();
     }
   } finally {

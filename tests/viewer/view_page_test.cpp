@@ -185,6 +185,15 @@ TEST(ViewPage, HeadlessChromiumShowsWhatTheDataSays) {
     EXPECT_EQ(test::read_text(png).substr(1, 3), "PNG") << png;
   }
   EXPECT_EQ(r["screenshots"].size(), 2u);
+
+  // Keyboard: → one frame on, ] faster, o overlay, ? help, space plays (the frame moves on).
+  const json& k = r["keys"];
+  EXPECT_EQ(k["right"]["frame"], 1);
+  EXPECT_EQ(k["faster"]["speed"], 2);
+  EXPECT_EQ(k["overlay"]["overlay"], true);
+  EXPECT_EQ(k["help"]["help"], true);
+  EXPECT_EQ(k["played"]["playing"], true);
+  EXPECT_GT(k["played"]["frame"].get<int>(), 1);
 }
 
 // The page's metrics are evaluate's (same θ₀ fit, same thresholds), and --eval's rows are shown.
