@@ -84,6 +84,7 @@ class FrameRenderer {
   /// Every solid colour the drawing uses (background, grid, text, gaze, target, each panel's
   /// joint colour and shades): a fixed palette for the GIF encoder.
   std::vector<Rgb> solid_colors() const;
+  static Rgb background();
   /// Writes the last drawn frame as PNG (cairo's writer) to `path` as it is (not atomically).
   void write_png(const std::string& path) const;
 
@@ -145,5 +146,8 @@ struct VideoProbe {
 };
 /// Throws std::runtime_error naming the file when libavformat cannot open or read it.
 VideoProbe probe_video(const std::string& path);
+/// Decodes frame `frame` (0-based, presentation order) of a video as RGB; throws
+/// std::runtime_error naming the file when it cannot, or when the video is shorter.
+Image read_video_frame(const std::string& path, long frame);
 
 }  // namespace pr::viewer

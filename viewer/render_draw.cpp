@@ -1,5 +1,5 @@
 // Drawing one frame of a render with cairo (viewer/render.hpp): per panel, in this order, the
-// light background, the floor grid on y = 0, the target (wire box, or a ringed point), the gaze
+// light background, the floor grid on y = 0, the pelvis's path on the floor so far, the target (wire box, or a ringed point), the gaze
 // ray from the head (joint 15) where the frame has gaze, the bones (left side a light shade of
 // the method's colour, right side a dark one, the spine between), the joints as discs in the
 // method's colour (far ones first), then the title, the prime/reach badges, the frame counter
@@ -232,6 +232,21 @@ struct FrameRenderer::Impl {
     const int n = static_cast<int>(p.joints.size());
     const int f = std::min(frame, n - 1);  // a shorter motion holds its last frame
     target(p.reach_frame >= 0 && f >= p.reach_frame, sh);
+    // The pelvis's path on the floor so far, as MDM draws its trajectory.
+    if (f > 0) {
+      cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
+      bool open = false;
+      for (int k = 0; k < f; ++k) {
+        const Vec3& a = p.joints[static_cast<std::size_t>(k)][0];
+        const Vec3& b = p.joints[static_cast<std::size_t>(k + 1)][0];
+        open = segment(Vec3(a.x(), 0, a.z()), Vec3(b.x(), 0, b.z())) || open;
+      }
+      if (open) {
+        set(cr, sh.left);
+        cairo_set_line_width(cr, 1.6 * layout.scale);
+        cairo_stroke(cr);
+      }
+    }
     const BodyPose& pose = p.joints[static_cast<std::size_t>(f)];
     if (f < static_cast<int>(p.gaze.size()) && p.gaze[static_cast<std::size_t>(f)]) {
       // As long as the head's distance to the target, and a bit: the ray ends near what it looks at.
@@ -305,6 +320,8 @@ const std::uint8_t* FrameRenderer::data() const { return cairo_image_surface_get
 int FrameRenderer::stride() const { return cairo_image_surface_get_stride(impl_->surface); }
 int FrameRenderer::width() const { return cairo_image_surface_get_width(impl_->surface); }
 int FrameRenderer::height() const { return cairo_image_surface_get_height(impl_->surface); }
+
+Rgb FrameRenderer::background() { return {247, 247, 244}; }  // kBackground
 
 std::vector<Rgb> FrameRenderer::solid_colors() const {
   auto rgb = [](Color c) {

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 
 #include <cairo.h>
@@ -131,6 +132,8 @@ class VideoWriter {
   VideoWriter(const std::string& path, OutputFormat format, int width, int height, int fps,
               const std::vector<Rgb>& palette)
       : width_(width), height_(height) {
+    // libx264 and the muxers print their statistics at info level: only with --log-level debug.
+    av_log_set_level(spdlog::should_log(spdlog::level::debug) ? AV_LOG_INFO : AV_LOG_ERROR);
     const char* container = format == OutputFormat::mp4 ? "mp4" : "gif";
     AVFormatContext* f = nullptr;
     int err = avformat_alloc_output_context2(&f, nullptr, container, path.c_str());
@@ -363,6 +366,7 @@ json render_to_file(const RenderScene& scene, const RenderOptions& o) {
                {"prime_frame", scene.prime_frame},
                {"target", target},
                {"joint_names", joints},
+               {"background", hex(FrameRenderer::background())},
                {"joint_radius_px", Layout(width, height).joint_radius}};
   if (*format == OutputFormat::png) side["frame"] = o.frame;
   write_file_atomic(o.out + ".json", side.dump(2) + "\n");
@@ -434,6 +438,59 @@ VideoProbe probe_video(const std::string& path) {
   if (err != AVERROR_EOF) throw std::runtime_error(fmt::format("{}: read error after {} frames: {}", path, p.frames, av_error(err)));
   p.duration_s = static_cast<double>(ticks) * av_q2d(st->time_base);
   return p;
+}
+
+Image read_video_frame(const std::string& path, long frame) {
+  AVFormatContext* raw = nullptr;
+  int err = avformat_open_input(&raw, path.c_str(), nullptr, nullptr);
+  if (err < 0) throw std::runtime_error(fmt::format("{}: cannot open: {}", path, av_error(err)));
+  std::unique_ptr<AVFormatContext, FormatInputDeleter> f(raw);
+  err = avformat_find_stream_info(f.get(), nullptr);
+  if (err < 0) throw std::runtime_error(fmt::format("{}: cannot read stream info: {}", path, av_error(err)));
+  const AVCodec* codec = nullptr;
+  const int index = av_find_best_stream(f.get(), AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
+  if (index < 0 || !codec) throw std::runtime_error(path + ": no decodable video stream");
+  std::unique_ptr<AVCodecContext, CodecDeleter> cc(avcodec_alloc_context3(codec));
+  if (!cc) throw std::runtime_error(path + ": out of memory");
+  avcodec_parameters_to_context(cc.get(), f->streams[index]->codecpar);
+  err = avcodec_open2(cc.get(), codec, nullptr);
+  if (err < 0) throw std::runtime_error(fmt::format("{}: cannot open the decoder: {}", path, av_error(err)));
+  std::unique_ptr<AVPacket, PacketDeleter> pkt(av_packet_alloc());
+  std::unique_ptr<AVFrame, FrameDeleter> fr(av_frame_alloc());
+  if (!pkt || !fr) throw std::runtime_error(path + ": out of memory");
+  long decoded = 0;
+  // Frames come out in presentation order; the one wanted is the frame-th.
+  auto take = [&]() -> std::optional<Image> {
+    while ((err = avcodec_receive_frame(cc.get(), fr.get())) == 0) {
+      if (decoded++ != frame) continue;
+      Image img;
+      img.width = fr->width;
+      img.height = fr->height;
+      img.rgb.resize(static_cast<std::size_t>(img.width) * img.height * 3);
+      std::unique_ptr<SwsContext, SwsDeleter> sws(sws_getContext(fr->width, fr->height, static_cast<AVPixelFormat>(fr->format),
+                                                                 fr->width, fr->height, AV_PIX_FMT_RGB24, SWS_BICUBIC,
+                                                                 nullptr, nullptr, nullptr));
+      if (!sws) throw std::runtime_error(path + ": no converter to RGB");
+      std::uint8_t* dst[1] = {img.rgb.data()};
+      const int dst_stride[1] = {img.width * 3};
+      sws_scale(sws.get(), fr->data, fr->linesize, 0, fr->height, dst, dst_stride);
+      return img;
+    }
+    return std::nullopt;
+  };
+  while (av_read_frame(f.get(), pkt.get()) == 0) {
+    if (pkt->stream_index == index) {
+      err = avcodec_send_packet(cc.get(), pkt.get());
+      av_packet_unref(pkt.get());
+      if (err < 0) throw std::runtime_error(fmt::format("{}: decoding failed: {}", path, av_error(err)));
+      if (auto img = take()) return *img;
+    } else {
+      av_packet_unref(pkt.get());
+    }
+  }
+  avcodec_send_packet(cc.get(), nullptr);  // drain
+  if (auto img = take()) return *img;
+  throw std::runtime_error(fmt::format("{}: no frame {} ({} frames decoded)", path, frame, decoded));
 }
 
 }  // namespace pr::viewer
