@@ -54,12 +54,15 @@ file(GLOB PR_GRAPHS_SRC CONFIGURE_DEPENDS graphs/*.cpp)
 add_library(pr_graphs STATIC ${PR_GRAPHS_SRC})
 target_link_libraries(pr_graphs PUBLIC pr_nodes TBB::tbb)
 
+# viewer/: the viewer page and the stick-figure renderer (cairo, FFmpeg, the bundled front-end).
+add_subdirectory(viewer)
+
 # The command-line tool. Curation runs without libtorch (it starts in milliseconds); model
 # commands (train, generate, bench model|features) run in primereach-model, which `primereach`
 # hands them to.
 file(GLOB PR_APP_SRC CONFIGURE_DEPENDS app/*.cpp)
 add_executable(primereach ${PR_APP_SRC})
-target_link_libraries(primereach PRIVATE pr_graphs CLI11::CLI11 ${CMAKE_DL_LIBS})
+target_link_libraries(primereach PRIVATE pr_graphs pr_viewer CLI11::CLI11 ${CMAKE_DL_LIBS})
 
 if(PR_MODEL_SRC)
   file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)

@@ -34,6 +34,8 @@ void add_evaluate(CLI::App& app, int& rc);
 void add_replay(CLI::App& app, int& rc);
 void add_live(CLI::App& app, int& rc);
 void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cmds.cpp)
+void add_view(CLI::App& app, int& rc);    // view DATASET --out PAGE.html (app/view_cmd.cpp)
+void add_render(CLI::App& app, int& rc);  // render DATASET --id ID --out FILE (app/render_cmd.cpp)
 void add_slurm(CLI::App& app, int& rc);           // slurm curate (app/slurm_cmd.cpp)  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.

@@ -69,6 +69,8 @@ int main(int argc, char** argv) {
   pr::cli::add_live(app, rc);
   pr::cli::add_shard_commands(app, rc);
   pr::cli::add_slurm(app, rc);
+  pr::cli::add_view(app, rc);
+  pr::cli::add_render(app, rc);
   // Served by primereach-model (main hands them over before parsing); listed so --help shows them.
   app.add_subcommand("train", "train the diffusion model: text pretraining, fine-tuning with conditions (primereach-model)")
       ->allow_extras();

@@ -18,7 +18,13 @@ packages=(
   python3-zmq python3-msgpack      # examples/live_client_mps.py, examples/aria_gen2_bridge.py
   slurm-wlm munge                  # single-node Slurm cluster for the job-array tests (scripts/slurm-cluster.sh)
   graphviz                         # dot: primereach graph --svg, docs/curation-graph.svg
+  libcairo2-dev                    # primereach render: stick figures
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev  # primereach render: .mp4 / .gif
+  chromium                         # headless browser for the viewer page's tests
 )
+# The viewer page's front-end comes from npm (viewer/web/package-lock.json); Node.js and npm are
+# taken from the machine when it has them (nodesource's nodejs bundles npm), else from Debian.
+command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -27,13 +33,20 @@ done
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages present" >&2
-  exit 0
+else
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  echo "install-deps: installing ${missing[*]}" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  echo "install-deps: done" >&2
 fi
 
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-echo "install-deps: installing ${missing[*]}" >&2
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-echo "install-deps: done" >&2
+# three.js, esbuild and playwright-core, exactly as locked; again only when the lock changed.
+web="$(dirname "$0")/../viewer/web"
+stamp="$web/node_modules/.package-lock.json"
+if [ ! -f "$stamp" ] || [ "$web/package-lock.json" -nt "$stamp" ]; then
+  echo "install-deps: npm ci in viewer/web" >&2
+  (cd "$web" && npm ci --no-audit --no-fund --loglevel=error >&2)
+fi
