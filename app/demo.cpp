@@ -1,5 +1,6 @@
 // primereach demo — the main job, as far as the landed work reaches: generate recordings, curate
 // them and, when the data path is there, the bundled real samples and mocap; print Table 1.
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fmt/format.h>
@@ -12,6 +13,7 @@
 #include "app/cli.hpp"
 #include "app/curation_graph.hpp"
 #include "app/demo_model.hpp"
+#include "app/demo_view.hpp"
 #include "graphs/runner.hpp"
 #include "nodes/sim/scenario.hpp"
 
@@ -162,8 +164,36 @@ void add_demo(CLI::App& app, int& rc) {
         ++failures;
       }
     }
-    std::cout << fmt::format("\ndatasets under {0}/datasets, Table 1 in {0}/table1.md, evaluations under {0}/evaluation{2} "
-                             "({1:.1f} s)\n",
+    // What people look at: the viewer page of the generated recordings (with every generated method
+    // once the model stage ran) and renders of a few test sequences, ground truth vs P&R vs MDM;
+    // a page for each other curated dataset with motion.
+    const bool with_model = !o->no_model && failures == 0;
+    DemoViewOptions views;
+    views.dataset = o->out + "/datasets/generated";
+    views.page = o->out + "/view.html";
+    views.renders = o->out + "/renders";
+    if (with_model) {
+      views.split = "test";  // the split that was generated
+      for (const GeneratedMethod& g : generated_methods(o->out)) {
+        const ShownMethod shown{o->out + "/predictions/" + g.slug,
+                                g.condition.empty() ? g.name : fmt::format("{} ({})", g.name, g.condition)};
+        views.methods.push_back(shown);
+        if (g.slug == "pr-lopt-object-location" || g.slug == "mdm-fine-tuned") views.render_methods.push_back(shown);
+      }
+      std::reverse(views.render_methods.begin(), views.render_methods.end());  // ground truth, P&R, MDM
+    }
+    if (write_demo_views(views) != 0) ++failures;
+    for (const Curated& c : evaluations) {
+      const auto& all = c.stats["datasets"]["all"];
+      if (c.name == "generated" || !all.is_object() || all["sequences"].get<int>() == all["no_motion"].get<int>()) continue;
+      DemoViewOptions other;
+      other.dataset = c.dir;
+      other.page = o->out + "/views/" + c.name + ".html";
+      fs::create_directories(o->out + "/views");
+      if (write_demo_views(other) != 0) ++failures;
+    }
+    std::cout << fmt::format("\ndatasets under {0}/datasets, Table 1 in {0}/table1.md, evaluations under {0}/evaluation{2}; "
+                             "open {0}/view.html in a browser (renders under {0}/renders) ({1:.1f} s)\n",
                              o->out, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
                              o->no_model ? "" : fmt::format(", models under {0}/models, predictions under {0}/predictions, "
                                                             "their evaluations under {0}/eval", o->out));

@@ -38,14 +38,17 @@ int run_model_command(const std::vector<std::string>& args) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : kSoftware;
 }
 
-namespace {
-
-struct Method {
-  std::string slug, name, checkpoint, condition;  // condition: the table block
-  bool dno = false;
-};
-
-}  // namespace
+std::vector<GeneratedMethod> generated_methods(const std::string& out) {
+  const std::string models = out + "/models", pre = models + "/pretrained.pt";
+  std::vector<GeneratedMethod> methods{{"mdm-zero-shot", "MDM (zero-shot)", pre, "", false},
+                                       {"mdm-fine-tuned", "MDM (fine-tuned)", models + "/finetuned-none.pt", "", false}};
+  for (const std::string cond : {"goal-pose", "object-location"}) {
+    methods.push_back({"dno-zero-shot-" + cond, "DNO (zero-shot)", pre, cond, true});
+    methods.push_back({"pr-" + cond, "P&R w/o L_opt", models + "/finetuned-" + cond + ".pt", cond, false});
+    methods.push_back({"pr-lopt-" + cond, "P&R w/ L_opt", models + "/finetuned-" + cond + ".pt", cond, true});
+  }
+  return methods;
+}
 
 int run_model_stage(const ModelStageOptions& o) {
   const std::string models = o.out + "/models", preds = o.out + "/predictions", evals = o.out + "/eval";
@@ -83,14 +86,8 @@ int run_model_stage(const ModelStageOptions& o) {
     run(a);
   }
   // 3. Generation of the test split, one folder per method.
-  std::vector<Method> methods{{"mdm-zero-shot", "MDM (zero-shot)", pre, "", false},
-                              {"mdm-fine-tuned", "MDM (fine-tuned)", models + "/finetuned-none.pt", "", false}};
-  for (const std::string cond : {"goal-pose", "object-location"}) {
-    methods.push_back({"dno-zero-shot-" + cond, "DNO (zero-shot)", pre, cond, true});
-    methods.push_back({"pr-" + cond, "P&R w/o L_opt", models + "/finetuned-" + cond + ".pt", cond, false});
-    methods.push_back({"pr-lopt-" + cond, "P&R w/ L_opt", models + "/finetuned-" + cond + ".pt", cond, true});
-  }
-  for (const Method& m : methods) {
+  const std::vector<GeneratedMethod> methods = generated_methods(o.out);
+  for (const GeneratedMethod& m : methods) {
     std::vector<std::string> a{"generate", "--checkpoint", m.checkpoint, "--dataset", o.eval_dataset, "--out",
                                preds + "/" + m.slug, "--method", m.name, "--seed", std::to_string(o.seed), "--batch",
                                std::to_string(o.generate_batch)};
@@ -110,7 +107,7 @@ int run_model_stage(const ModelStageOptions& o) {
   }
   // 4. Evaluation: each method alone (eval/<method>/metrics.json), then all of them in one table.
   std::vector<Prediction> all;
-  for (const Method& m : methods) {
+  for (const GeneratedMethod& m : methods) {
     std::vector<Prediction> mine;
     for (const std::string cond : {"goal-pose", "object-location"})
       if (m.condition.empty() || m.condition == cond) mine.push_back({preds + "/" + m.slug, m.name, cond});

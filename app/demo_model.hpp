@@ -28,6 +28,14 @@ struct ModelStageOptions {
   unsigned long seed = 1;
 };
 
+/// A method of the paper's table as the model stage generates it: its predictions are in
+/// OUT/predictions/<slug>; condition is its table block (empty: both, as MDM's).
+struct GeneratedMethod {
+  std::string slug, name, checkpoint, condition;
+  bool dno = false;
+};
+std::vector<GeneratedMethod> generated_methods(const std::string& out);
+
 /// Pretrain → fine-tune (text, goal pose, object location) → generate every method → evaluate;
 /// prints the table. Returns an exit code; throws std::runtime_error when a stage fails.
 int run_model_stage(const ModelStageOptions& options);
