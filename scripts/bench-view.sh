@@ -4,7 +4,8 @@
 # until it has them), writes the page with the ground truth and one prediction folder (the
 # ground-truth joints copied, so every sequence carries two methods), then loads it LOADS times
 # (default 3) in headless Chromium (tests/viewer/check_page.mjs --bench) and prints the page size
-# and the time from navigation start to window.primereach.ready (each load and the median).
+# and the time from navigation start to window.primereach.ready and to the first frame painted
+# after it (each load and the median; the first load of the browser session is the cold one).
 #   scripts/bench-view.sh [--min 1000] [--loads 3] [--work DIR] [--binary build/primereach]
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -48,5 +49,6 @@ node -e '
 const r = JSON.parse(process.argv[1]);
 console.log(`page: ${r.sequences} sequences, ${(r.bytes / 1e6).toFixed(1)} MB (written in ${Number(process.argv[2]).toFixed(2)} s)`);
 console.log(`navigation → window.primereach.ready: ${r.loads_ms.map((x) => x.toFixed(0)).join(", ")} ms; median ${r.median_ready_ms.toFixed(0)} ms`);
+console.log(`navigation → first frame painted after ready: ${r.painted_ms.map((x) => x.toFixed(0)).join(", ")} ms; median ${r.median_painted_ms.toFixed(0)} ms`);
 if (r.console_errors.length || r.page_errors.length) { console.log("errors:", r.console_errors, r.page_errors); process.exit(1); }
 ' "$report" "$(echo "$end - $start" | bc)"

@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
+#include <zlib.h>
 
 #include "nodes/eval/dataset_io.hpp"
 #include "nodes/eval/evaluation.hpp"
@@ -31,41 +32,59 @@ constexpr const char* kDataMarker = "<!--PR_DATA-->";
 constexpr const char* kScriptMarker = "<!--PR_SCRIPT-->";
 constexpr const char* kTitleMarker = "<!--PR_TITLE-->";
 constexpr const char* kPredCondition = "view";  // the Evaluation's table block; not shown
+constexpr std::size_t kMotionChannels = kBodyJoints * 3 + 3;  // joints, then the head ray
 
-void put_i16(std::string& out, int q) {
-  const auto u = static_cast<std::uint16_t>(static_cast<std::int16_t>(q));
-  out.push_back(static_cast<char>(u & 0xff));
-  out.push_back(static_cast<char>(u >> 8));
+/// Per-frame int16 values (frame-major, `channels` a frame) → base64 of zlib (RFC 1950) of the
+/// residual planes; see view_page.hpp. Arithmetic is mod 2¹⁶, so decoding is exact.
+std::string pack_channels(const std::vector<std::int16_t>& values, std::size_t channels) {
+  const std::size_t n = channels ? values.size() / channels : 0, count = n * channels;
+  std::string planes(2 * count, '\0');
+  std::size_t i = 0;
+  for (std::size_t c = 0; c < channels; ++c)
+    for (std::size_t t = 0; t < n; ++t, ++i) {
+      const auto v = [&](std::size_t k) { return static_cast<std::uint16_t>(values[k * channels + c]); };
+      const std::uint16_t pred = t == 0 ? 0 : t == 1 ? v(0) : static_cast<std::uint16_t>(2 * v(t - 1) - v(t - 2));
+      const auto r = static_cast<std::uint16_t>(v(t) - pred);
+      planes[i] = static_cast<char>(r & 0xff);
+      planes[count + i] = static_cast<char>(r >> 8);
+    }
+  uLongf size = compressBound(planes.size());
+  std::string z(size, '\0');
+  if (compress2(reinterpret_cast<Bytef*>(z.data()), &size, reinterpret_cast<const Bytef*>(planes.data()), planes.size(),
+                Z_DEFAULT_COMPRESSION) != Z_OK)  // level 6: level 9 is 2% smaller, 2.5× slower
+    throw std::runtime_error("viewer page: zlib compress2 failed");
+  z.resize(size);
+  return base64(z);
 }
 
-/// Joints → {offset, step, joints (base64 int16)}; see view_page.hpp.
-json quantise_joints(const eval::Motion& m) {
-  double lo[3], hi[3];
+/// A unit vector → int16 ×32767 per component; a non-finite vector → all −32768.
+void quantise_unit(const Vec3& d, std::vector<std::int16_t>& out) {
+  for (int a = 0; a < 3; ++a)
+    out.push_back(d.allFinite() ? static_cast<std::int16_t>(std::lround(std::clamp(d[a], -1.0, 1.0) * 32767)) : std::int16_t(-32768));
+}
+
+/// One method's motion of a sequence → {offset, step, motion}: per frame the 66 joint values
+/// quantised to 16 bits over the sequence's range (value = offset[axis] + (q + 32767)·step[axis]),
+/// then the head ray's forward as int16 ×32767 (kMotionChannels a frame); see view_page.hpp.
+json pack_motion(const eval::Motion& m, const std::vector<Vec3>& head) {
+  double lo[3], hi[3], step[3];
   for (int a = 0; a < 3; ++a) lo[a] = std::numeric_limits<double>::infinity(), hi[a] = -lo[a];
   for (const BodyPose& p : m)
     for (const Vec3& v : p)
       for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[a]), hi[a] = std::max(hi[a], v[a]);
-  double step[3];
   for (int a = 0; a < 3; ++a) step[a] = (hi[a] - lo[a]) / 65534.0;
-  std::string bytes;
-  bytes.reserve(m.size() * kBodyJoints * 6);
-  for (const BodyPose& p : m)
-    for (const Vec3& v : p)
+  std::vector<std::int16_t> flat;
+  flat.reserve(m.size() * kMotionChannels);
+  for (std::size_t f = 0; f < m.size(); ++f) {
+    for (const Vec3& v : m[f])
       for (int a = 0; a < 3; ++a) {
         const long q = step[a] > 0 ? std::lround((v[a] - lo[a]) / step[a]) - 32767 : -32767;
-        put_i16(bytes, static_cast<int>(std::clamp(q, -32767L, 32767L)));
+        flat.push_back(static_cast<std::int16_t>(std::clamp(q, -32767L, 32767L)));
       }
-  return {{"offset", {lo[0], lo[1], lo[2]}}, {"step", {step[0], step[1], step[2]}}, {"joints", base64(bytes)}};
-}
-
-/// Unit vectors per frame → base64 int16 ×32767; a non-finite vector → all −32768.
-std::string quantise_units(const std::vector<Vec3>& v) {
-  std::string bytes;
-  bytes.reserve(v.size() * 6);
-  for (const Vec3& d : v)
-    for (int a = 0; a < 3; ++a)
-      put_i16(bytes, d.allFinite() ? static_cast<int>(std::lround(std::clamp(d[a], -1.0, 1.0) * 32767)) : -32768);
-  return base64(bytes);
+    quantise_unit(f < head.size() ? head[f] : Vec3::Constant(std::nan("")), flat);
+  }
+  return {{"offset", {lo[0], lo[1], lo[2]}}, {"step", {step[0], step[1], step[2]}},
+          {"motion", pack_channels(flat, kMotionChannels)}};
 }
 
 std::string html_escape(const std::string& s) {
@@ -283,9 +302,10 @@ ViewResult write_view_page(const ViewOptions& o) {
         const NpyArray g = read_npy(gaze_path);
         if (g.shape.size() != 2 || g.shape[0] != gt.joints.size() || g.shape[1] != 3)
           throw DataError(gaze_path, fmt::format("gaze is not ({},3)", gt.joints.size()));
-        std::vector<Vec3> dirs(gt.joints.size());
-        for (std::size_t f = 0; f < dirs.size(); ++f) dirs[f] = Vec3(g.data[3 * f], g.data[3 * f + 1], g.data[3 * f + 2]);
-        s["gaze"] = quantise_units(dirs);
+        std::vector<std::int16_t> q;
+        q.reserve(3 * gt.joints.size());
+        for (std::size_t f = 0; f < gt.joints.size(); ++f) quantise_unit(Vec3(g.data[3 * f], g.data[3 * f + 1], g.data[3 * f + 2]), q);
+        s["gaze"] = pack_channels(q, 3);
       } catch (const std::exception& ex) {
         spdlog::warn("view: {}: {} (no gaze drawn)", e.id, ex.what());
       }
@@ -316,9 +336,8 @@ ViewResult write_view_page(const ViewOptions& o) {
         ev.add(m.name, kPredCondition, gt, motion);
       }
       ++m.shown;
-      json entry = quantise_joints(motion);
+      json entry = pack_motion(motion, eval::head_rays(motion, theta0).forward);
       entry["m"] = mi;  // remapped below once dropped methods are known
-      entry["head"] = quantise_units(eval::head_rays(motion, theta0).forward);
       entry["reach"] = eval::first_reach_frame(motion, e.target, params);
       per_method.push_back(std::move(entry));
     }
@@ -390,7 +409,7 @@ ViewResult write_view_page(const ViewOptions& o) {
     theta_json[d] = {{"rad", t.rad}, {"deg", t.rad * 180 / M_PI}, {"source", t.source}, {"gaze_frames", t.frames}};
   }
   const std::string name = recording_name(fs::absolute(o.dataset));
-  json data = {{"format", "primereach-view 1"},
+  json data = {{"format", "primereach-view 2"},
                {"tool", "primereach 0.1.0"},
                {"dataset", name},
                {"path", fs::absolute(o.dataset).lexically_normal().string()},

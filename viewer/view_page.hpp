@@ -3,17 +3,23 @@
 // (three.js bundled) inlined in a <script>, the data in <script type="application/json"
 // id="pr-data"> — that opens from disk with no server and no network.
 //
-// Data (format "primereach-view 1"): the dataset's sequences in --split (with motion), the
+// Data (format "primereach-view 2"): the dataset's sequences in --split (with motion), the
 // methods (ground truth first, then each usable --pred), and per sequence and method:
-//   joints  int16 per value, little-endian, base64; value = offset[axis] + (q + 32767)·step[axis],
-//           step = (max − min)/65534 over the sequence's frames (0 when constant): error ≤ step/2
-//   head    the joint-derived head ray's forward f_t that Prime Success tests (eval::head_rays with
-//           the dataset's θ₀), int16 ×32767 per component, base64 (its origin is joint 15)
+//   motion  69 int16 channels a frame, packed (below): the 66 joint values, value = offset[axis] +
+//           (q + 32767)·step[axis], step = (max − min)/65534 over the sequence's frames (0 when
+//           constant): error ≤ step/2; then the joint-derived head ray's forward f_t that Prime
+//           Success tests (eval::head_rays with the dataset's θ₀) ×32767 (its origin is joint 15)
+//   offset, step  the joints' quantisation per axis
 //   reach   eval::first_reach_frame (−1: none); metrics: the six per-sequence metrics, from
 //           --eval DIR/metrics.json "per_sequence" where it has (method, id), else computed here
 //           with eval::Evaluation exactly as `primereach evaluate` does; metrics_source says which
-// and per sequence the recorded gaze direction per frame (gaze/<id>.npy) as int16 ×32767, a frame
-// without gaze all −32768; null when the sequence has no gaze.
+// and per sequence the recorded gaze direction per frame (gaze/<id>.npy), 3 channels packed, int16
+// ×32767, a frame without gaze all −32768; null when the sequence has no gaze.
+// Packed (`pack`): channel by channel over the N frames, the residual r_t = v_t − p_t mod 2¹⁶ of the
+// linear prediction p_0 = 0, p_1 = v_0, p_t = 2v_{t−1} − v_{t−2} (also mod 2¹⁶, so decoding gives back
+// the int16 values exactly); all residuals' low bytes, then all high bytes; zlib (RFC 1950,
+// level 6), base64. The page inflates a sequence with the browser's DecompressionStream('deflate')
+// when it is chosen. 1,007 sequences with two methods: 38.2 MB as plain int16 base64, 15.3 MB so.
 //
 // Bad input never stops the page: a --pred folder that is missing, not a folder, or without one
 // usable file for the page's sequences is named in an error and left out (a whole method

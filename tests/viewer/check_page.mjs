@@ -8,10 +8,13 @@
 // Check mode: collects console errors and page errors, waits for window.primereach.ready,
 // records a canvas signature (pixel statistics and a hash, computed in the page by drawing the
 // WebGL canvas into a 2D canvas) at frame 0 and at the last frame of the first sequence and at
-// frame 0 of the second, reads every method's joints at frames 0, middle and last of the first
-// sequence, the timeline marks (DOM) and the quantisation steps, and saves two screenshots.
+// frame 0 of the second (select(id) returns a promise, awaited: it resolves once drawn), reads
+// every method's joints at frames 0, middle and last of the first sequence, the timeline marks
+// (DOM) and the quantisation steps, presses keys (→ ] o ? space ↓), and saves two screenshots.
 // Bench mode: loads the page LOADS times (fresh page each time) and reports the time from
-// navigation start to window.primereach.ready (performance.now() in the page) and the median.
+// navigation start to window.primereach.ready (performance.now() in the page), to the first frame
+// painted after it (painted_ms: seen in requestAnimationFrame, then a task after that frame), the
+// page's own timings (window.primereach.timings) and the medians.
 // Exit 0 when a report was printed (the test judges it), 2 when the browser could not be driven.
 import { createRequire } from 'node:module';
 import fs from 'node:fs';
@@ -79,16 +82,30 @@ async function main() {
       return page;
     };
     if (a.bench) {
+      // After ready, the first frame the browser paints: ready seen in a requestAnimationFrame
+      // callback (the frame's start), then a task after that frame's paint; the same for any page.
+      await context.addInitScript(() => {
+        const watch = () => {
+          if (window.primereach && window.primereach.ready) setTimeout(() => { window.__prPaintedMs = performance.now(); }, 0);
+          else requestAnimationFrame(watch);
+        };
+        requestAnimationFrame(watch);
+      });
       report.loads_ms = [];
+      report.painted_ms = [];
       for (let i = 0; i < a.bench; ++i) {
         const page = await open();
         report.loads_ms.push(await page.evaluate(() => window.primereach.readyMs));
+        await page.waitForFunction(() => window.__prPaintedMs !== undefined, null, { timeout: 60000 });
+        report.painted_ms.push(await page.evaluate(() => window.__prPaintedMs));
         (report.timings = report.timings || []).push(await page.evaluate(() => window.primereach.timings));
         report.sequences = await page.evaluate(() => window.primereach.sequences().length);
         await page.close();
       }
       const s = [...report.loads_ms].sort((x, y) => x - y);
       report.median_ready_ms = s[Math.floor(s.length / 2)];
+      const pm = [...report.painted_ms].sort((x, y) => x - y);
+      report.median_painted_ms = pm[Math.floor(pm.length / 2)];
     } else {
       const page = await open();
       const pr = (f, ...x) => page.evaluate(f, ...x);
@@ -97,7 +114,7 @@ async function main() {
       report.sequences = seqs;
       if (seqs.length < 2) throw new Error(`the page lists ${seqs.length} sequence(s); the check needs two`);
       const first = seqs[0], second = seqs[1];
-      await pr((id) => window.primereach.select(id), first.id);
+      report.first_selected = await pr((id) => window.primereach.select(id), first.id);  // resolves once drawn
       await pr(() => window.primereach.setFrame(0));
       report.first = { id: first.id, state: await pr(() => window.primereach.state()), steps: await pr(() => window.primereach.steps()) };
       report.first.sig_frame0 = await pr(canvasSignature);
@@ -133,6 +150,13 @@ async function main() {
       await page.keyboard.press(' ');
       await page.waitForTimeout(400);
       keys.played = await pr(() => window.primereach.state());
+      // ↓: the next sequence in the (virtual) list, chosen once it is decoded (select is async)
+      await page.keyboard.press(' ');  // paused again
+      const before = keys.played.id;
+      await page.keyboard.press('ArrowDown');
+      await page.waitForFunction((id) => window.primereach.state().id !== id, before, { timeout: 10000 }).catch(() => {});
+      keys.down = { ...(await pr(() => window.primereach.state())), marks: undefined, before,
+        chosen_rows: await page.$$eval('#list tbody tr.chosen', (els) => els.map((e) => e.dataset.id)) };
       report.keys = keys;
       await page.close();
     }

@@ -4,7 +4,8 @@
 // or page errors and no network request; the canvas is drawn, changes with the frame and with the
 // sequence; the page's decoded joints equal the .npy files to half the quantisation step; the
 // timeline's prime mark is index.json's prime_frame and each reach mark is first_reach_frame of
-// that method's motion; two screenshots are saved (test-artefacts/viewer/, or $PR_ARTEFACTS_DIR).
+// that method's motion; the keys (→ ] o ? space ↓) act; two screenshots are saved
+// (test-artefacts/viewer/, or $PR_ARTEFACTS_DIR).
 // Without a browser: the page's metrics equal `primereach evaluate`'s, --eval's rows are shown,
 // and bad --pred / --eval folders are named, left out, and give exit 65.
 #include <cmath>
@@ -194,6 +195,11 @@ TEST(ViewPage, HeadlessChromiumShowsWhatTheDataSays) {
   EXPECT_EQ(k["help"]["help"], true);
   EXPECT_EQ(k["played"]["playing"], true);
   EXPECT_GT(k["played"]["frame"].get<int>(), 1);
+  // ↓ chooses another sequence (the list is virtual; select is async) and marks its row
+  EXPECT_NE(k["down"]["id"], k["down"]["before"]) << k["down"].dump();
+  EXPECT_EQ(k["down"]["frame"], 0);
+  EXPECT_EQ(k["down"]["chosen_rows"], json::array({k["down"]["id"]})) << k["down"].dump();
+  EXPECT_EQ(r["first_selected"], true);
 }
 
 // The page's metrics are evaluate's (same θ₀ fit, same thresholds), and --eval's rows are shown.

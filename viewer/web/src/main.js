@@ -1,14 +1,17 @@
 // primereach view — the page's front-end (bundled with three.js by esbuild into the page).
 //
-// Reads the data from <script id="pr-data"> (format "primereach-view 1", see viewer/view_page.hpp),
+// Reads the data from <script id="pr-data"> (format "primereach-view 2", see viewer/view_page.hpp),
 // lists the sequences (filters, sortable columns) and, for the chosen one, plays every method's
 // 22-joint skeleton in a three.js scene with the target, the recorded gaze ray, the joint-derived
 // head ray, a timeline with the prime frame and each method's reach moment, and its metrics.
-// Motion stays base64 until a sequence is chosen; only that sequence is decoded.
+// Motion stays packed (base64 of zlib) until a sequence is chosen; only that sequence is inflated
+// (DecompressionStream, built into the browser) and decoded, and the next one in the list ahead.
 //
-// Automation (tests, users' scripts): window.primereach = { ready, readyMs, sequences(),
-// select(id), setFrame(k), state(), joints(methodIndexOrName, frame), steps() }; select and
-// setFrame draw synchronously, so the canvas shows the new state when they return.
+// Automation (tests, users' scripts): window.primereach = { ready, readyMs, timings, sequences(),
+// select(id), setFrame(k), state(), joints(methodIndexOrName, frame), steps(), setOverlay(on),
+// setPlaying(on) }. select(id) is async: its promise resolves (true) once the sequence is decoded
+// and drawn. setFrame and the rest draw synchronously, so the canvas shows the new state when
+// they return. ready turns true once the list is built and the first sequence drawn.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 
@@ -32,31 +35,52 @@ const $ = (id) => document.getElementById(id);
 const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;' })[c]);
 
 function b64bytes(s) {
+  if (Uint8Array.fromBase64) return Uint8Array.fromBase64(s);
   const bin = atob(s);
   const out = new Uint8Array(bin.length);
   for (let i = 0; i < bin.length; ++i) out[i] = bin.charCodeAt(i);
-  return new DataView(out.buffer);
+  return out;
 }
-// int16 joints → Float64Array [N*22*3] (offset + (q + 32767)·step per axis).
-function decodeJoints(entry, n) {
-  const dv = b64bytes(entry.joints);
-  const out = new Float64Array(n * J * 3);
-  const [o0, o1, o2] = entry.offset, [s0, s1, s2] = entry.step;
-  for (let i = 0; i < n * J; ++i) {
-    out[3 * i] = o0 + (dv.getInt16(6 * i, true) + 32767) * s0;
-    out[3 * i + 1] = o1 + (dv.getInt16(6 * i + 2, true) + 32767) * s1;
-    out[3 * i + 2] = o2 + (dv.getInt16(6 * i + 4, true) + 32767) * s2;
+// A packed block (view_page.hpp: base64, zlib, residual byte planes) → Int16Array [n*channels],
+// frame-major: the residuals undone with the same mod 2¹⁶ prediction, so the values are exact.
+async function unpack(s, channels, n) {
+  const ds = new DecompressionStream('deflate');
+  const w = ds.writable.getWriter();
+  w.write(b64bytes(s));
+  w.close();
+  const u = new Uint8Array(await new Response(ds.readable).arrayBuffer());
+  const count = n * channels;
+  if (u.length !== 2 * count) throw new Error(`packed block: ${u.length} bytes, expected ${2 * count}`);
+  const out = new Int16Array(count);
+  for (let c = 0, i = 0; c < channels; ++c) {
+    let v1 = 0, v2 = 0;  // v_{t−1}, v_{t−2}
+    for (let t = 0; t < n; ++t, ++i) {
+      const pred = t === 0 ? 0 : t === 1 ? v1 : 2 * v1 - v2;
+      const v = (pred + (u[i] | (u[count + i] << 8))) & 0xffff;
+      out[t * channels + c] = v;  // Int16Array stores it mod 2¹⁶: the signed value
+      v2 = v1; v1 = v;
+    }
   }
   return out;
 }
-// int16 unit vectors ×32767 → Float32Array [N*3], NaN where the sentinel −32768 is.
-function decodeUnits(s, n) {
-  const dv = b64bytes(s);
-  const out = new Float32Array(n * 3);
-  for (let i = 0; i < 3 * n; ++i) {
-    const q = dv.getInt16(2 * i, true);
-    out[i] = q === -32768 ? NaN : q / 32767;
+const MOTION_CHANNELS = J * 3 + 3;  // per frame: the 66 joint values, then the head ray
+// A method's packed motion → joints Float64Array [N*22*3] (offset + (q + 32767)·step per axis) and
+// head rays Float32Array [N*3] (q/32767, NaN where the sentinel −32768 is).
+async function decodeMotion(entry, n) {
+  const q = await unpack(entry.motion, MOTION_CHANNELS, n);
+  const joints = new Float64Array(n * J * 3), head = new Float32Array(n * 3);
+  const o = entry.offset, st = entry.step;
+  for (let t = 0; t < n; ++t) {
+    const b = t * MOTION_CHANNELS;
+    for (let k = 0; k < J * 3; ++k) joints[t * J * 3 + k] = o[k % 3] + (q[b + k] + 32767) * st[k % 3];
+    for (let a = 0; a < 3; ++a) { const v = q[b + J * 3 + a]; head[3 * t + a] = v === -32768 ? NaN : v / 32767; }
   }
+  return { joints, head };
+}
+async function decodeUnits(s, n) {
+  const q = await unpack(s, 3, n);
+  const out = new Float32Array(n * 3);
+  for (let i = 0; i < 3 * n; ++i) out[i] = q[i] === -32768 ? NaN : q[i] / 32767;
   return out;
 }
 
@@ -70,19 +94,20 @@ function metricClass(m, v) {
   return v === m.good ? 'yes' : 'no';
 }
 
+// The script runs before the parser reaches the data (page.html): the WebGL context is created
+// while the rest of the file is read; start() reads the data once the document is parsed.
 const timings = { script_start: performance.now() };
-const data = JSON.parse($('pr-data').textContent);
-timings.data_parsed = performance.now();
-const methods = data.methods.map((m, i) => ({ ...m, index: i, color: COLORS[i % COLORS.length] }));
-const fps = data.fps || 20;
+let data = null, methods = [], fps = 20;
 
 // ---------------------------------------------------------------- the list
 const ui = {
   filters: { dataset: '', action: '', split: '' },
-  method: methods.length > 1 ? 1 : 0,  // whose metrics the list shows (and who must be present)
+  method: 0,  // whose metrics the list shows (and who must be present); the first prediction
   sortKey: 'id',
   sortDir: 1,
-  visible: [],
+  visible: [],  // the filtered, sorted sequences; only the rows near the scrolled-to place are in the DOM
+  window: [0, 0],
+  rowHeight: 22,  // measured once the first row is laid out
 };
 
 function fillSelect(sel, values, labels, any) {
@@ -126,20 +151,42 @@ function renderList() {
     return (x < y ? -1 : 1) * ui.sortDir;
   });
   ui.visible = rows;
-  const html = [];
-  for (const s of rows) {
-    const cells = COLUMNS.map((c) => {
-      const v = c.get(s);
-      if (c.metric) return `<td class="${metricClass(c.metric, v)}">${fmtMetric(c.metric, v)}</td>`;
-      if (c.key === 'reach') return `<td class="num">${v === null ? '--' : v < 0 ? 'none' : v}</td>`;
-      return `<td${c.num ? ' class="num"' : ''}>${esc(v)}</td>`;
-    });
-    html.push(`<tr data-id="${esc(s.id)}"${current && current.seq.id === s.id ? ' class="chosen"' : ''}>${cells.join('')}</tr>`);
-  }
-  $('list').tBodies[0].innerHTML = html.join('');
+  renderRows(true);
   $('count').textContent = `${rows.length} of ${data.sequences.length} sequences · metrics of ${methods[ui.method].name}` +
     ` · from ${data.metrics_from === 'computed' ? 'this page\'s evaluation' : data.metrics_from}`;
   renderHead();
+}
+
+function rowHtml(s) {
+  const cells = COLUMNS.map((c) => {
+    const v = c.get(s);
+    if (c.metric) return `<td class="${metricClass(c.metric, v)}">${fmtMetric(c.metric, v)}</td>`;
+    if (c.key === 'reach') return `<td class="num">${v === null ? '--' : v < 0 ? 'none' : v}</td>`;
+    return `<td${c.num ? ' class="num"' : ''}>${esc(v)}</td>`;
+  });
+  return `<tr data-id="${esc(s.id)}"${current && current.seq.id === s.id ? ' class="chosen"' : ''}>${cells.join('')}</tr>`;
+}
+
+// The list is virtual: the rows around the scrolled-to place (a screen and ROWS_AROUND either side)
+// are in the table, between two empty rows as tall as the rest, so a thousand sequences cost what
+// a hundred do to lay out.
+const ROWS_AROUND = 40;
+function renderRows(force) {
+  const wrap = $('list-wrap'), n = ui.visible.length, h = ui.rowHeight;
+  const top = wrap.scrollTop, height = wrap.clientHeight || 800;
+  const first = Math.max(0, Math.min(n, Math.floor(top / h) - ROWS_AROUND));
+  const last = Math.min(n, Math.ceil((top + height) / h) + ROWS_AROUND);
+  if (!force && first === ui.window[0] && last === ui.window[1]) return;
+  ui.window = [first, last];
+  const html = [`<tr class="pad" style="height:${first * h}px"></tr>`];
+  for (let i = first; i < last; ++i) html.push(rowHtml(ui.visible[i]));
+  html.push(`<tr class="pad" style="height:${(n - last) * h}px"></tr>`);
+  $('list').tBodies[0].innerHTML = html.join('');
+}
+function measureRows() {  // the mean over the rows laid out (with collapsed borders they differ by a fraction)
+  const rows = $('list').tBodies[0].querySelectorAll('tr[data-id]');
+  const h = rows.length ? (rows[rows.length - 1].getBoundingClientRect().bottom - rows[0].getBoundingClientRect().top) / rows.length : 0;
+  if (h > 0 && Math.abs(h - ui.rowHeight) > 0.01) { ui.rowHeight = h; renderRows(true); }
 }
 
 function setupList() {
@@ -160,8 +207,14 @@ function setupList() {
     renderList();
   });
   $('list').tBodies[0].addEventListener('click', (e) => {
-    const tr = e.target.closest('tr');
+    const tr = e.target.closest('tr[data-id]');
     if (tr) select(tr.dataset.id);
+  });
+  let pending = false;
+  $('list-wrap').addEventListener('scroll', () => {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(() => { pending = false; renderRows(false); });
   });
 }
 
@@ -213,7 +266,7 @@ function makeRig(method) {
   scene.add(g);
   return { method, group: g, bones, jointMesh, headRay, gaze, target };
 }
-const rigs = methods.map(makeRig);
+let rigs = [];
 
 function setTarget(rig, t) {
   for (const c of rig.target.children) { c.geometry.dispose(); c.material.dispose(); }
@@ -238,13 +291,26 @@ function setTarget(rig, t) {
 let current = null;  // { seq, decoded: [{entry, joints, head}] per page method (null when absent), gaze, spacing }
 let frame = 0, playing = false, speedIndex = 2, overlay = false, acc = 0, lastT = 0;
 
+// Decoded sequences, the most recently used last (a few kept: ↑/↓ and re-selecting are instant).
+const decoded = new Map();
+const DECODED_KEEP = 16;
 function decodeSequence(seq) {
-  const n = seq.n_frames;
-  const per = methods.map((m) => {
-    const e = entryOf(seq, m.index);
-    return e ? { entry: e, joints: decodeJoints(e, n), head: decodeUnits(e.head, n) } : null;
-  });
-  return { seq, per, gaze: seq.gaze ? decodeUnits(seq.gaze, n) : null };
+  let p = decoded.get(seq.id);
+  if (p) decoded.delete(seq.id);
+  else {
+    const n = seq.n_frames;
+    p = Promise.all([
+      Promise.all(methods.map((m) => {
+        const e = entryOf(seq, m.index);
+        return e ? decodeMotion(e, n).then((d) => ({ entry: e, ...d })) : null;
+      })),
+      seq.gaze ? decodeUnits(seq.gaze, n) : null,
+    ]).then(([per, gaze]) => ({ seq, per, gaze }));
+    p.catch(() => decoded.delete(seq.id));
+  }
+  decoded.set(seq.id, p);
+  while (decoded.size > DECODED_KEEP) decoded.delete(decoded.keys().next().value);
+  return p;
 }
 
 function layout() {
@@ -386,10 +452,18 @@ function renderLegend() {
     `<div style="color:#9aa0ab">dashed: head ray (θ₀ ${(data.theta0[current.seq.dataset] || { deg: 0 }).deg.toFixed(1)}°)</div>`;
 }
 
-function select(id) {
+// Resolves true once the sequence is decoded and drawn (false: no such id, or another select
+// came after this one and won).
+let selectCount = 0, wanted = null;  // wanted: the latest select's sequence (↑/↓ move from it)
+async function select(id) {
   const seq = data.sequences.find((s) => s.id === id);
   if (!seq) return false;
-  current = decodeSequence(seq);
+  const mine = ++selectCount;
+  wanted = seq;
+  const d = await decodeSequence(seq);
+  if (!timings.decoded) timings.decoded = performance.now();
+  if (mine !== selectCount) return false;
+  current = d;
   frame = 0;
   acc = 0;
   const t = seq.target;
@@ -407,6 +481,9 @@ function select(id) {
   for (const tr of $('list').tBodies[0].rows) tr.classList.toggle('chosen', tr.dataset.id === id);
   updatePose();
   draw();
+  // the next sequence in the list decoded ahead, for ↓
+  const i = ui.visible.indexOf(seq);
+  if (i >= 0 && i + 1 < ui.visible.length) decodeSequence(ui.visible[i + 1]).catch(() => {});
   return true;
 }
 
@@ -436,11 +513,15 @@ function setOverlay(on) {
 function moveInList(d) {
   const v = ui.visible;
   if (!v.length) return;
-  const i = current ? v.findIndex((s) => s.id === current.seq.id) : -1;
+  const from = wanted || (current && current.seq);
+  const i = from ? v.findIndex((s) => s.id === from.id) : -1;
   const next = v[Math.max(0, Math.min(v.length - 1, i + d))];
   select(next.id);
-  const tr = $('list').querySelector(`tr[data-id="${CSS.escape(next.id)}"]`);
-  if (tr) tr.scrollIntoView({ block: 'nearest' });
+  // scrolled into view (the list is virtual: by its index, below the sticky header)
+  const wrap = $('list-wrap'), k = v.indexOf(next), h = ui.rowHeight, head = $('list').tHead.offsetHeight;
+  if (k * h < wrap.scrollTop) wrap.scrollTop = k * h;
+  else if (head + (k + 1) * h > wrap.scrollTop + wrap.clientHeight) wrap.scrollTop = head + (k + 1) * h - wrap.clientHeight;
+  renderRows(false);
 }
 
 function setupControls() {
@@ -529,14 +610,32 @@ window.primereach = {
   setPlaying,
 };
 
-setupList();
-setupControls();
-renderList();
-timings.list = performance.now();
-if (ui.visible.length) select(ui.visible[0].id);
-else if (data.sequences.length) select(data.sequences[0].id);
-timings.first_draw = performance.now();
-requestAnimationFrame(tick);
-window.primereach.timings = timings;
-window.primereach.readyMs = performance.now();
-window.primereach.ready = true;
+async function start() {
+  timings.parsed = performance.now();
+  data = JSON.parse($('pr-data').textContent);
+  timings.data_parsed = performance.now();
+  methods = data.methods.map((m, i) => ({ ...m, index: i, color: COLORS[i % COLORS.length] }));
+  fps = data.fps || 20;
+  ui.method = methods.length > 1 ? 1 : 0;
+  rigs = methods.map(makeRig);
+  setupList();
+  setupControls();
+  renderList();
+  measureRows();
+  timings.list = performance.now();
+  if (ui.visible.length) await select(ui.visible[0].id);
+  else if (data.sequences.length) await select(data.sequences[0].id);
+  timings.first_draw = performance.now();
+  requestAnimationFrame(tick);
+  window.primereach.timings = timings;
+  window.primereach.readyMs = performance.now();
+  window.primereach.ready = true;
+}
+timings.webgl = performance.now();
+const started = () => start().catch((err) => {
+  $('error').style.display = 'block';
+  $('error').textContent = `The page could not start: ${err && err.message ? err.message : err}`;
+  console.error(err);
+});
+if (document.readyState === 'loading') document.addEventListener('DOMContentLoaded', started);
+else started();
