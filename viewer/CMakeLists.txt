@@ -23,7 +23,8 @@ add_custom_target(pr_viewer_bundle DEPENDS ${PR_VIEWER_BUNDLE})
 file(GLOB PR_VIEWER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(pr_viewer STATIC ${PR_VIEWER_SRC})
 add_dependencies(pr_viewer pr_viewer_bundle)
-target_link_libraries(pr_viewer PUBLIC pr_nodes PRIVATE PkgConfig::CAIRO PkgConfig::FFMPEG)
+find_package(ZLIB REQUIRED)
+target_link_libraries(pr_viewer PUBLIC pr_nodes PRIVATE PkgConfig::CAIRO PkgConfig::FFMPEG ZLIB::ZLIB)
 target_compile_definitions(pr_viewer PRIVATE PR_VIEWER_BUNDLE="${PR_VIEWER_BUNDLE}"
                                              PR_VIEWER_TEMPLATE="${PR_VIEWER_WEB}/src/page.html")
 # The embedded files are pulled in with .incbin: rebuild when they change.
