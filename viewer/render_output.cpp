@@ -406,13 +406,24 @@ Image read_png(const std::string& path) {
   return img;
 }
 
-VideoProbe probe_video(const std::string& path) {
+namespace {
+
+// A video file opened for reading, its stream info read; throws naming the file.
+std::unique_ptr<AVFormatContext, FormatInputDeleter> open_video_input(const std::string& path) {
   AVFormatContext* raw = nullptr;
   int err = avformat_open_input(&raw, path.c_str(), nullptr, nullptr);
   if (err < 0) throw std::runtime_error(fmt::format("{}: cannot open: {}", path, av_error(err)));
   std::unique_ptr<AVFormatContext, FormatInputDeleter> f(raw);
   err = avformat_find_stream_info(f.get(), nullptr);
   if (err < 0) throw std::runtime_error(fmt::format("{}: cannot read stream info: {}", path, av_error(err)));
+  return f;
+}
+
+}  // namespace
+
+VideoProbe probe_video(const std::string& path) {
+  std::unique_ptr<AVFormatContext, FormatInputDeleter> f = open_video_input(path);
+  int err = 0;
   const int index = av_find_best_stream(f.get(), AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
   if (index < 0) throw std::runtime_error(path + ": no video stream");
   const AVStream* st = f->streams[index];
@@ -441,12 +452,8 @@ VideoProbe probe_video(const std::string& path) {
 }
 
 Image read_video_frame(const std::string& path, long frame) {
-  AVFormatContext* raw = nullptr;
-  int err = avformat_open_input(&raw, path.c_str(), nullptr, nullptr);
-  if (err < 0) throw std::runtime_error(fmt::format("{}: cannot open: {}", path, av_error(err)));
-  std::unique_ptr<AVFormatContext, FormatInputDeleter> f(raw);
-  err = avformat_find_stream_info(f.get(), nullptr);
-  if (err < 0) throw std::runtime_error(fmt::format("{}: cannot read stream info: {}", path, av_error(err)));
+  std::unique_ptr<AVFormatContext, FormatInputDeleter> f = open_video_input(path);
+  int err = 0;
   const AVCodec* codec = nullptr;
   const int index = av_find_best_stream(f.get(), AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
   if (index < 0 || !codec) throw std::runtime_error(path + ": no decodable video stream");

@@ -142,22 +142,11 @@ EvalInput read_eval(const std::string& dir) {
 }
 
 eval::MetricParams params_from(const json& t, const std::string& where) {
-  eval::MetricParams p;
   try {
-    p.fps = t.value("fps", p.fps);
-    p.prime_delta_m = t.value("prime_delta_m", p.prime_delta_m);
-    p.prime_tau_s = t.value("prime_tau_s", p.prime_tau_s);
-    p.prime_sigma_s = t.value("prime_sigma_s", p.prime_sigma_s);
-    p.decel_epsilon = t.value("prime_decel_epsilon_rad_s", p.decel_epsilon);
-    p.require_onset = t.value("prime_require_onset", p.require_onset);
-    p.reach_m = t.value("reach_m", p.reach_m);
-    p.loc_err_m = t.value("loc_err_m", p.loc_err_m);
-    p.contact_height_m = t.value("foot_contact_height_m", p.contact_height_m);
-    p.skate_speed_mps = t.value("foot_skate_speed_mps", p.skate_speed_mps);
+    return eval::thresholds_from_json(t);
   } catch (const json::exception& e) {
     throw DataError(where, std::string("bad \"thresholds\": ") + e.what());
   }
-  return p;
 }
 
 struct Method {

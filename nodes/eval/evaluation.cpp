@@ -315,8 +315,7 @@ json Evaluation::skipped_json() const {
   return out;
 }
 
-json Evaluation::thresholds_json() const {
-  const MetricParams& p = params_;
+json thresholds_to_json(const MetricParams& p) {
   return {{"fps", p.fps},
           {"prime_delta_m", p.prime_delta_m},
           {"prime_tau_s", p.prime_tau_s},
@@ -328,6 +327,23 @@ json Evaluation::thresholds_json() const {
           {"foot_contact_height_m", p.contact_height_m},
           {"foot_skate_speed_mps", p.skate_speed_mps}};
 }
+
+MetricParams thresholds_from_json(const json& t) {
+  MetricParams p;
+  p.fps = t.value("fps", p.fps);
+  p.prime_delta_m = t.value("prime_delta_m", p.prime_delta_m);
+  p.prime_tau_s = t.value("prime_tau_s", p.prime_tau_s);
+  p.prime_sigma_s = t.value("prime_sigma_s", p.prime_sigma_s);
+  p.decel_epsilon = t.value("prime_decel_epsilon_rad_s", p.decel_epsilon);
+  p.require_onset = t.value("prime_require_onset", p.require_onset);
+  p.reach_m = t.value("reach_m", p.reach_m);
+  p.loc_err_m = t.value("loc_err_m", p.loc_err_m);
+  p.contact_height_m = t.value("foot_contact_height_m", p.contact_height_m);
+  p.skate_speed_mps = t.value("foot_skate_speed_mps", p.skate_speed_mps);
+  return p;
+}
+
+json Evaluation::thresholds_json() const { return thresholds_to_json(params_); }
 
 json Evaluation::theta0_json() const {
   json out = json::object();

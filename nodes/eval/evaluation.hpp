@@ -45,6 +45,11 @@ struct Theta0 {
   std::size_t frames = 0;  // gaze frames behind a fitted value
 };
 
+/// The thresholds as metrics.json's "thresholds" object, and back (missing keys keep the
+/// defaults; a value of the wrong type throws nlohmann::json::exception).
+nlohmann::json thresholds_to_json(const MetricParams& p);
+MetricParams thresholds_from_json(const nlohmann::json& t);
+
 /// Median of the per-frame signed pitch offsets (metrics.md §1.1); NaN when empty.
 double median(std::vector<double> v);
 

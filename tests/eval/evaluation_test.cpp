@@ -84,6 +84,19 @@ TEST(Evaluation, AggregatesPerDatasetAndPooled) {
   EXPECT_NE(md.find("M (1 skipped)"), std::string::npos) << md;
 }
 
+TEST(Evaluation, ThresholdsRoundTripThroughMetricsJson) {
+  MetricParams p;
+  p.fps = 30, p.prime_delta_m = 0.3, p.prime_tau_s = 0.2, p.prime_sigma_s = 0.5, p.decel_epsilon = 1e-3;
+  p.require_onset = true, p.reach_m = 0.12, p.loc_err_m = 0.4, p.contact_height_m = 0.06, p.skate_speed_mps = 0.6;
+  const MetricParams q = thresholds_from_json(thresholds_to_json(p));
+  EXPECT_EQ(thresholds_to_json(q), thresholds_to_json(p));
+  EXPECT_EQ(q.reach_m, 0.12);
+  EXPECT_TRUE(q.require_onset);
+  // Missing keys keep the defaults; a wrong type is an error.
+  EXPECT_EQ(thresholds_from_json(nlohmann::json::object()).reach_m, MetricParams{}.reach_m);
+  EXPECT_THROW(thresholds_from_json(nlohmann::json{{"reach_m", "far"}}), nlohmann::json::exception);
+}
+
 TEST(Evaluation, MethodsInThePapersBlockOrder) {
   Evaluation ev;
   const GroundTruth g = truth("a", "d");
