@@ -118,6 +118,7 @@ void Evaluation::add(const std::string& method, const std::string& condition, co
   r.m.goal_mpjpe = goal_mpjpe(pred, gt.joints);
   r.m.mpjpe = mpjpe(pred, gt.joints);
   r.m.foot_skating = foot_skating(pred, params_);
+  r.m.max_joint_jump = largest_joint_jump(pred);
   const HeadRays raw = head_rays(pred, 0);
   r.head = raw.origin;
   r.forward0 = raw.forward;
@@ -189,7 +190,7 @@ void Evaluation::finalize() {
   // Sums per (method, dataset), then means.
   struct Sum {
     std::size_t n = 0, skipped = 0, n_fs = 0, prime = 0, reach = 0, loc = 0;
-    double goal = 0, mpjpe = 0, fs = 0;
+    double goal = 0, mpjpe = 0, fs = 0, jump = 0;
     std::vector<std::vector<std::size_t>> sweep =
         std::vector<std::vector<std::size_t>>(kSweepSigmas.size(), std::vector<std::size_t>(kSweepDeltas, 0));
   };
@@ -209,6 +210,7 @@ void Evaluation::finalize() {
       s->loc += r.m.loc_err;
       s->goal += r.m.goal_mpjpe;
       s->mpjpe += r.m.mpjpe;
+      s->jump = std::max(s->jump, r.m.max_joint_jump);
       if (r.m.foot_skating) {
         ++s->n_fs;
         s->fs += *r.m.foot_skating;
@@ -229,6 +231,7 @@ void Evaluation::finalize() {
     a.loc_err = 100.0 * static_cast<double>(s.loc) / n;
     a.goal_mpjpe = s.goal / n;
     a.mpjpe = s.mpjpe / n;
+    a.max_joint_jump = s.jump;
     if (s.n_fs) a.foot_skating = s.fs / static_cast<double>(s.n_fs);
     a.sweep.assign(kSweepSigmas.size(), std::vector<double>(kSweepDeltas, 0));
     for (std::size_t i = 0; i < kSweepSigmas.size(); ++i)
@@ -281,7 +284,8 @@ json Evaluation::per_sequence_json() const {
                    {"loc_err", r.m.loc_err ? 1 : 0},
                    {"goal_mpjpe", r.m.goal_mpjpe},
                    {"mpjpe", r.m.mpjpe},
-                   {"foot_skating", optional_json(r.m.foot_skating)}});
+                   {"foot_skating", optional_json(r.m.foot_skating)},
+                   {"max_joint_jump", r.m.max_joint_jump}});
   return out;
 }
 
@@ -302,7 +306,8 @@ json Evaluation::aggregate_json() const {
                      {"loc_err", a->loc_err},
                      {"mpjpe", a->mpjpe},
                      {"foot_skating", optional_json(a->foot_skating)},
-                     {"n_foot_skating", a->n_foot_skating}});
+                     {"n_foot_skating", a->n_foot_skating},
+                     {"max_joint_jump", a->max_joint_jump}});
     }
   return out;
 }
@@ -357,12 +362,13 @@ json Evaluation::theta0_json() const {
 std::string Evaluation::per_sequence_csv() const {
   std::string s =
       "method,condition,dataset,id,action,n_frames,prime_frame,prime_success,reach_success,loc_err,goal_mpjpe,mpjpe,"
-      "foot_skating\n";
+      "foot_skating,max_joint_jump\n";
   for (const Row& r : rows_)
-    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(r.key.method), csv_field(r.key.condition),
+    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(r.key.method), csv_field(r.key.condition),
                      csv_field(r.dataset), csv_field(r.id), r.action, r.n_frames, r.prime_frame,
                      r.m.prime_success ? 1 : 0, r.m.reach_success ? 1 : 0, r.m.loc_err ? 1 : 0,
-                     csv_number(r.m.goal_mpjpe), csv_number(r.m.mpjpe), csv_number(r.m.foot_skating));
+                     csv_number(r.m.goal_mpjpe), csv_number(r.m.mpjpe), csv_number(r.m.foot_skating),
+                     csv_number(r.m.max_joint_jump));
   return s;
 }
 
@@ -371,8 +377,8 @@ std::string Evaluation::table_markdown() const {
   for (const std::string& d : datasets()) {
     const Theta0& t = theta0(d);
     s += fmt::format("#### {} (θ₀ = {:.1f}°, {})\n\n", d, t.rad * kRadToDeg, t.source);
-    s += "| Condition | Method | Prime Success ↑ | Reach Success ↑ | Goal MPJPE ↓ | Loc Err ↓ | MPJPE ↓ | Foot Skating ↓ | n |\n";
-    s += "|---|---|---|---|---|---|---|---|---|\n";
+    s += "| Condition | Method | Prime Success ↑ | Reach Success ↑ | Goal MPJPE ↓ | Loc Err ↓ | MPJPE ↓ | Foot Skating ↓ | Max Jump (ours) ↓ | n |\n";
+    s += "|---|---|---|---|---|---|---|---|---|---|\n";
     std::string last;
     for (const MethodKey& k : methods()) {
       const Aggregate* a = aggregate(k, d);
@@ -381,45 +387,48 @@ std::string Evaluation::table_markdown() const {
       last = k.condition;
       const std::string method = a->skipped ? fmt::format("{} ({} skipped)", k.method, a->skipped) : k.method;
       if (a->n == 0) {
-        s += fmt::format("| {} | {} | -- | -- | -- | -- | -- | -- | 0 |\n", cond, method);
+        s += fmt::format("| {} | {} | -- | -- | -- | -- | -- | -- | -- | 0 |\n", cond, method);
         continue;
       }
-      s += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", cond, method, fixed2(a->prime_success),
+      s += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", cond, method, fixed2(a->prime_success),
                        fixed2(a->reach_success), fixed2(a->goal_mpjpe), fixed2(a->loc_err), fixed2(a->mpjpe),
-                       fixed2(a->foot_skating), a->n);
+                       fixed2(a->foot_skating), fixed2(a->max_joint_jump), a->n);
     }
     s += "\n";
   }
   s += "Prime Success, Reach Success and Loc Err in %; Goal MPJPE and MPJPE in m; Foot Skating as a ratio "
-       "(-- where the feet never move).\n\n";
+       "(-- where the feet never move); Max Jump (ours, not the paper's) in m: the largest frame-to-frame "
+       "displacement of any joint over the sequences.\n\n";
   return s;
 }
 
 std::string Evaluation::table_csv() const {
   std::string s =
-      "condition,method,dataset,n,skipped,prime_success,reach_success,goal_mpjpe,loc_err,mpjpe,foot_skating\n";
+      "condition,method,dataset,n,skipped,prime_success,reach_success,goal_mpjpe,loc_err,mpjpe,foot_skating,"
+      "max_joint_jump\n";
   for (const json& a : aggregate_json())
-    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(a["condition"].get<std::string>()),
+    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(a["condition"].get<std::string>()),
                      csv_field(a["method"].get<std::string>()), csv_field(a["dataset"].get<std::string>()),
                      a["n"].get<std::size_t>(), a["skipped"].get<std::size_t>(),
                      csv_number(a["prime_success"].get<double>()), csv_number(a["reach_success"].get<double>()),
                      csv_number(a["goal_mpjpe"].get<double>()), csv_number(a["loc_err"].get<double>()),
                      csv_number(a["mpjpe"].get<double>()),
-                     a["foot_skating"].is_null() ? std::string() : csv_number(a["foot_skating"].get<double>()));
+                     a["foot_skating"].is_null() ? std::string() : csv_number(a["foot_skating"].get<double>()),
+                     csv_number(a["max_joint_jump"].get<double>()));
   return s;
 }
 
 std::string Evaluation::table_latex() const {
   const std::vector<std::string> ds = datasets();
   std::string s = "% primereach evaluate — needs \\usepackage{booktabs,multirow}\n";
-  s += "\\begin{tabular}{ll" + std::string(6 * ds.size(), 'c') + "}\n\\toprule\n & ";
-  for (std::size_t i = 0; i < ds.size(); ++i) s += fmt::format(" & \\multicolumn{{6}}{{c}}{{{}}}", latex_escape(ds[i]));
+  s += "\\begin{tabular}{ll" + std::string(7 * ds.size(), 'c') + "}\n\\toprule\n & ";
+  for (std::size_t i = 0; i < ds.size(); ++i) s += fmt::format(" & \\multicolumn{{7}}{{c}}{{{}}}", latex_escape(ds[i]));
   s += " \\\\\n";
-  for (std::size_t i = 0; i < ds.size(); ++i) s += fmt::format("\\cmidrule(lr){{{}-{}}}", 3 + 6 * i, 8 + 6 * i);
+  for (std::size_t i = 0; i < ds.size(); ++i) s += fmt::format("\\cmidrule(lr){{{}-{}}}", 3 + 7 * i, 9 + 7 * i);
   s += "\nCondition & Method";
   for (std::size_t i = 0; i < ds.size(); ++i)
     s += " & Prime Success $\\uparrow$ & Reach Success $\\uparrow$ & Goal MPJPE $\\downarrow$ & Loc Err $\\downarrow$ & "
-         "MPJPE $\\downarrow$ & Foot Skating $\\downarrow$";
+         "MPJPE $\\downarrow$ & Foot Skating $\\downarrow$ & Max Jump (ours) $\\downarrow$";
   s += " \\\\\n";
   const std::vector<MethodKey> ms = methods();
   for (std::size_t i = 0; i < ms.size(); ++i) {
@@ -435,11 +444,12 @@ std::string Evaluation::table_latex() const {
     for (const std::string& d : ds) {
       const Aggregate* a = aggregate(ms[i], d);
       if (!a || a->n == 0) {
-        s += " & -- & -- & -- & -- & -- & --";
+        s += " & -- & -- & -- & -- & -- & -- & --";
         continue;
       }
-      s += fmt::format(" & {} & {} & {} & {} & {} & {}", fixed2(a->prime_success), fixed2(a->reach_success),
-                       fixed2(a->goal_mpjpe), fixed2(a->loc_err), fixed2(a->mpjpe), fixed2(a->foot_skating));
+      s += fmt::format(" & {} & {} & {} & {} & {} & {} & {}", fixed2(a->prime_success), fixed2(a->reach_success),
+                       fixed2(a->goal_mpjpe), fixed2(a->loc_err), fixed2(a->mpjpe), fixed2(a->foot_skating),
+                       fixed2(a->max_joint_jump));
     }
     s += " \\\\\n";
   }
@@ -534,7 +544,9 @@ void write_report(const Evaluation& e, const std::string& out, const json& meta,
     auto put = [&](const char* name, const std::string& text) { write_file_atomic((fs::path(staging) / name).string(), text); };
     json metrics = meta;
     metrics["units"] = {{"prime_success", "%"}, {"reach_success", "%"}, {"loc_err", "% (aggregate), 0/1 (per sequence)"},
-                        {"goal_mpjpe", "m"}, {"mpjpe", "m"}, {"foot_skating", "ratio; null where the feet never move"}};
+                        {"goal_mpjpe", "m"}, {"mpjpe", "m"}, {"foot_skating", "ratio; null where the feet never move"},
+                        {"max_joint_jump", "m; ours, not the paper's: the largest frame-to-frame joint displacement "
+                                           "(aggregate: the largest over the sequences)"}};
     metrics["thresholds"] = e.thresholds_json();
     metrics["theta0"] = e.theta0_json();
     metrics["aggregate"] = e.aggregate_json();

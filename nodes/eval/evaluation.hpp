@@ -84,6 +84,7 @@ class Evaluation {
     std::size_t n = 0, skipped = 0, n_foot_skating = 0;
     double prime_success = 0, reach_success = 0, goal_mpjpe = 0, loc_err = 0, mpjpe = 0;
     std::optional<double> foot_skating;
+    double max_joint_jump = 0;  // ours: the largest largest_joint_jump over the sequences (m)
     std::vector<std::vector<double>> sweep;  // [σ][δ] Prime Success in %
   };
   /// Per (method, dataset); "all" pools every dataset when there are several.

@@ -140,6 +140,13 @@ std::optional<double> foot_skating(const Motion& pred, const MetricParams& p) {
   return static_cast<double>(std::count(skating.begin(), skating.end(), true)) / static_cast<double>(m);
 }
 
+double largest_joint_jump(const Motion& m) {
+  double best = 0;
+  for (std::size_t t = 1; t < m.size(); ++t)
+    for (int j = 0; j < kBodyJoints; ++j) best = std::max(best, (m[t][j] - m[t - 1][j]).norm());
+  return best;
+}
+
 SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Vec3& o, int prime_frame,
                                   double theta0, const MetricParams& p) {
   require_same_length(pred, gt);
@@ -150,6 +157,7 @@ SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Ve
   m.goal_mpjpe = goal_mpjpe(pred, gt);
   m.mpjpe = mpjpe(pred, gt);
   m.foot_skating = foot_skating(pred, p);
+  m.max_joint_jump = largest_joint_jump(pred);
   return m;
 }
 

@@ -69,11 +69,17 @@ double mpjpe(const Motion& pred, const Motion& gt);
 /// foot in contact slides. nullopt when the feet never move (a static motion: the paper's "--").
 std::optional<double> foot_skating(const Motion& pred, const MetricParams& p);
 
-/// All six on one sequence.
+/// Ours, not the paper's: the largest displacement of any joint between two consecutive frames
+/// (metres; 0 for fewer than 2 frames). A single-frame pose flip shows as a jump far above the
+/// ground truth's.
+double largest_joint_jump(const Motion& m);
+
+/// All six on one sequence, and the largest joint jump.
 struct SequenceMetrics {
   bool prime_success = false, reach_success = false, loc_err = false;
   double goal_mpjpe = 0, mpjpe = 0;
   std::optional<double> foot_skating;
+  double max_joint_jump = 0;  // largest_joint_jump (ours)
 };
 SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Vec3& o, int prime_frame,
                                   double theta0, const MetricParams& p);

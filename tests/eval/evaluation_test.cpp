@@ -80,7 +80,8 @@ TEST(Evaluation, AggregatesPerDatasetAndPooled) {
   EXPECT_EQ(ev.skipped_json().size(), 1u);
   // The Markdown table shows "--" for undefined foot skating and the skipped count.
   const std::string md = ev.table_markdown();
-  EXPECT_NE(md.find("| + Initial State & Goal Pose | M | 0.00 | 50.00 | 0.30 | 50.00 | 0.30 | -- | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| + Initial State & Goal Pose | M | 0.00 | 50.00 | 0.30 | 50.00 | 0.30 | -- | 0.00 | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("Max Jump (ours) ↓"), std::string::npos) << md;
   EXPECT_NE(md.find("M (1 skipped)"), std::string::npos) << md;
 }
 
@@ -298,7 +299,7 @@ TEST(EvaluateCommand, GroundTruthAndStaticRowsOnCuratedGeneratedData) {
                         "sensitivity.json", "sensitivity.svg"})
     EXPECT_TRUE(fs::exists(out + "/" + f)) << f;
   EXPECT_NE(test::read_text(out + "/table.md").find("| No condition | Static | 0.00 | "), std::string::npos);
-  EXPECT_NE(test::read_text(out + "/table.tex").find("\\multicolumn{6}{c}{generated}"), std::string::npos);
+  EXPECT_NE(test::read_text(out + "/table.tex").find("\\multicolumn{7}{c}{generated}"), std::string::npos);
   const std::string svg = test::read_text(out + "/sensitivity.svg");
   EXPECT_EQ(svg.rfind("<svg", 0), 0u);
   EXPECT_EQ(std::count(svg.begin(), svg.end(), '\n') > 6, true);

@@ -32,6 +32,19 @@ HeadRays spec_rays(const std::vector<double>& psi_deg) {
   return r;
 }
 
+TEST(LargestJointJump, IsTheLargestFrameToFrameDisplacementOfAnyJoint) {
+  Motion m(5, upright());
+  EXPECT_EQ(largest_joint_jump(m), 0.0);
+  EXPECT_EQ(largest_joint_jump(Motion(1, upright())), 0.0);
+  // A one-frame flip of the head by 0.6 m and back: the jump is 0.6, whatever else moves less.
+  for (std::size_t t = 0; t < m.size(); ++t) m[t] = upright(Vec3(0.05 * static_cast<double>(t), 0, 0));
+  EXPECT_NEAR(largest_joint_jump(m), 0.05, 1e-12);
+  m[2][15] += Vec3(0, -0.36, 0.48);
+  EXPECT_NEAR(largest_joint_jump(m), std::hypot(0.05, 0.36, 0.48) , 1e-9);
+  const SequenceMetrics s = evaluate_sequence(m, m, Vec3(0, 1, 2), 2, 0, MetricParams{});
+  EXPECT_EQ(s.max_joint_jump, largest_joint_jump(m));
+}
+
 TEST(PrimeSuccess, SpecTestVector) {
   const std::vector<double> psi = {40, 30, 21, 13, 6, 2, 0, 0, 0};
   const PrimeTrace t = prime_trace(spec_rays(psi), Vec3(0, 1.5, 2), 20);

@@ -29,6 +29,7 @@ const METRICS = [
   { key: 'goal_mpjpe', label: 'Goal MPJPE', kind: 'num' },
   { key: 'mpjpe', label: 'MPJPE', kind: 'num' },
   { key: 'foot_skating', label: 'Foot skat.', kind: 'num' },
+  { key: 'max_joint_jump', label: 'Max jump (ours)', kind: 'num' },
 ];
 
 const $ = (id) => document.getElementById(id);
