@@ -323,7 +323,8 @@ void save_checkpoint(const std::string& path, const TrainingState& s) {
   root.write("model", model);
   root.write("ema", ema);
   root.write("optimizer", optim);
-  nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", 1}, {"config", s.config.to_json()},
+  nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
+                         {"model_code", kModelCode}, {"config", s.config.to_json()},
                          {"tokenizer", s.tokenizer.to_json()}, {"step", s.step}, {"info", s.info},
                          {"lr", s.optimizer->param_groups()[0].options().get_lr()}};
   root.write("meta", c10::IValue(meta.dump()));
@@ -348,6 +349,19 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
   } catch (const std::exception& e) {
     throw std::runtime_error(path + ": not a readable checkpoint (" + std::string(e.what()).substr(0, 200) + ")");
   }
+  const auto version = [&](const char* key, int absent) {
+    const nlohmann::json& v = meta.contains(key) ? meta[key] : nlohmann::json(absent);
+    return v.is_number_integer() ? v.get<int>() : -1;
+  };
+  if (const int f = version("version", -1); f != kCheckpointFormat)
+    throw std::runtime_error(fmt::format("{}: checkpoint format version {}, this primereach reads version {}: "
+                                         "use the primereach that wrote it, or train again",
+                                         path, f, kCheckpointFormat));
+  if (const int m = version("model_code", 1); m != kModelCode)
+    throw std::runtime_error(fmt::format("{}: model code version {}, this primereach's model code is version {}: the "
+                                         "weights belong to a different network; use the primereach that wrote it, "
+                                         "or train again",
+                                         path, m, kModelCode));
   torch::Tensor mean, std;
   root.read("mean", mean);
   root.read("std", std);

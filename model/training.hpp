@@ -82,9 +82,18 @@ StepLoss train_step(TrainingState& state, const std::vector<MotionItem>& items, 
 double evaluation_loss(TrainingState& state, const std::vector<MotionItem>& items, const TrainOptions& options,
                        const Schedule& schedule, std::uint64_t seed);
 
+/// A checkpoint records two versions, and a checkpoint of any other is refused with a message
+/// that names the file and both versions (rather than loaded into a network it does not fit):
+/// the format (the archive's parts: model, ema, optimizer, meta, mean, std) and the model code
+/// (what the weights mean to denoiser.cpp: bump it with any change to the parameter layout or the
+/// forward pass that old weights would silently get wrong).
+inline constexpr int kCheckpointFormat = 1, kModelCode = 1;
+
 /// Writes the checkpoint atomically (temporary file, then rename).
 void save_checkpoint(const std::string& path, const TrainingState& state);
-/// Reads a checkpoint; throws std::runtime_error naming the file when it is not one.
+/// Reads a checkpoint; throws std::runtime_error naming the file when it is not one, or when its
+/// format or model-code version is not this build's (checkpoints from before the model-code field
+/// count as model code 1).
 TrainingState load_checkpoint(const std::string& path, torch::Device device = torch::kCPU);
 
 /// Normalised features → joints [.., N, 22, 3] with a state's statistics.

@@ -256,6 +256,46 @@ TEST(Diffusion, SaveLoadGivesIdenticalOutputs) {
   }
 }
 
+// A checkpoint whose meta says another format or model-code version is refused, naming both.
+TEST(Diffusion, CheckpointOfAnotherVersionIsRefusedClearly) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::object_location, items);
+  const std::string dir = test::temp_dir("ckpt-version"), good = dir + "/good.pt";
+  save_checkpoint(good, s);
+  EXPECT_EQ(load_checkpoint(good).step, 0);
+  // good.pt's parts written again, as save_checkpoint lays them out, with one meta field changed
+  // (or removed): what another primereach's checkpoint would look like.
+  auto rewrite = [&](const std::string& out, const std::string& key, const nlohmann::json* value) {
+    torch::serialize::InputArchive in;
+    in.load_from(good);
+    c10::IValue m;
+    in.read("meta", m);
+    nlohmann::json meta = nlohmann::json::parse(m.toStringRef());
+    if (value) meta[key] = *value; else meta.erase(key);
+    torch::serialize::OutputArchive root, model, ema, optim;
+    s.model->save(model);
+    s.ema->save(ema);
+    s.optimizer->save(optim);
+    root.write("model", model);
+    root.write("ema", ema);
+    root.write("optimizer", optim);
+    root.write("meta", c10::IValue(meta.dump()));
+    root.write("mean", s.mean);
+    root.write("std", s.std);
+    root.save_to(out);
+  };
+  const nlohmann::json two = 2;
+  rewrite(dir + "/format2.pt", "version", &two);
+  rewrite(dir + "/code2.pt", "model_code", &two);
+  rewrite(dir + "/code-absent.pt", "model_code", nullptr);
+  const std::string format_error = test::error_of<std::runtime_error>([&] { load_checkpoint(dir + "/format2.pt"); }, "runtime_error");
+  EXPECT_TRUE(test::contains(format_error, "format2.pt: checkpoint format version 2, this primereach reads version 1")) << format_error;
+  const std::string code_error = test::error_of<std::runtime_error>([&] { load_checkpoint(dir + "/code2.pt"); }, "runtime_error");
+  EXPECT_TRUE(test::contains(code_error, "code2.pt: model code version 2, this primereach's model code is version 1")) << code_error;
+  // Before the field existed every checkpoint was model code 1: still loads.
+  EXPECT_NO_THROW(load_checkpoint(dir + "/code-absent.pt"));
+}
+
 TEST(Diffusion, ResumeContinuesIdentically) {
   const auto items = toy_corpus();
   const Schedule sch = Schedule::cosine(50);
