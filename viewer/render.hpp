@@ -17,7 +17,7 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 
 namespace pr::viewer {
 

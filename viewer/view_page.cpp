@@ -15,10 +15,11 @@
 
 #include "nodes/eval/dataset_io.hpp"
 #include "nodes/eval/evaluation.hpp"
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/csv.hpp"  // DataError
 #include "nodes/io/npy.hpp"
+#include "nodes/io/markup.hpp"
 #include "nodes/readers/paths.hpp"
 #include "viewer/page_assets.hpp"
 
@@ -85,18 +86,6 @@ json pack_motion(const eval::Motion& m, const std::vector<Vec3>& head) {
   }
   return {{"offset", {lo[0], lo[1], lo[2]}}, {"step", {step[0], step[1], step[2]}},
           {"motion", pack_channels(flat, kMotionChannels)}};
-}
-
-std::string html_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) switch (c) {
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '&': o += "&amp;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
-    }
-  return o;
 }
 
 void replace_once(std::string& s, const std::string& marker, const std::string& with) {
@@ -191,7 +180,7 @@ std::string page_html(const json& data, const std::string& title) {
     else payload += c;
   }
   std::string page(page_template());
-  replace_once(page, kTitleMarker, html_escape(title));
+  replace_once(page, kTitleMarker, escape_markup(title));
   replace_once(page, kDataMarker, "<script type=\"application/json\" id=\"pr-data\">" + payload + "</script>");
   replace_once(page, kScriptMarker, "<script>" + std::string(bundle) + "</script>");
   return page;

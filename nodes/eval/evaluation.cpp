@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "nodes/io/atomic_file.hpp"
+#include "nodes/io/markup.hpp"
 
 namespace pr::eval {
 namespace fs = std::filesystem;
@@ -55,20 +56,6 @@ std::string latex_escape(const std::string& s) {
       case '~': out += "\\textasciitilde{}"; break;
       case '^': out += "\\textasciicircum{}"; break;
       case '\\': out += "\\textbackslash{}"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
-std::string xml_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
       default: out += c;
     }
   }
@@ -501,7 +488,7 @@ std::string Evaluation::sensitivity_svg(const MethodKey& m) const {
     auto y = [&](double pct) { return top + plot_h * (1 - pct / 100); };
     const Aggregate* a = aggregate(m, ds[p]);
     s += fmt::format("<text x=\"{}\" y=\"22\" font-size=\"14\">{} — {} (n = {})</text>\n", ox + left,
-                     xml_escape(m.method), xml_escape(ds[p]), a ? a->n : 0);
+                     escape_markup(m.method), escape_markup(ds[p]), a ? a->n : 0);
     s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"black\"/>\n", x(0),
                      y(100), plot_w, plot_h);
     for (int t = 0; t <= 5; ++t) {

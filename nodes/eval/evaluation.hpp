@@ -16,7 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 
 namespace pr::eval {
 

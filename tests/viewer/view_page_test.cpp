@@ -19,7 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "nodes/eval/dataset_io.hpp"
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 #include "nodes/io/npy.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"

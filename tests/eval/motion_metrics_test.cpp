@@ -1,5 +1,5 @@
 // metrics.md's test vectors and hand-computed cases for each of the six metrics.
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "nodes/eval/metrics.hpp"
+#include "nodes/eval/motion_metrics.hpp"
 
 #include <algorithm>
 #include <cmath>
