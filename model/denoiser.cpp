@@ -59,6 +59,14 @@ ModelConfig ModelConfig::small() {
   return c;
 }
 
+Injection injection_from_name(const std::string& name) {
+  if (name == "add") return Injection::add;
+  if (name == "ca") return Injection::cross_attention;
+  throw std::invalid_argument("unknown condition injection '" + name + "' (add, ca)");
+}
+
+std::string injection_name(Injection i) { return i == Injection::add ? "add" : "ca"; }
+
 ModelConfig ModelConfig::named(const std::string& size) {
   if (size == "reference") return reference();
   if (size == "small") return small();
@@ -79,7 +87,7 @@ nlohmann::json ModelConfig::to_json() const {
           {"ff", ff},                 {"dropout", dropout},     {"text_dim", text_dim},
           {"text_layers", text_layers}, {"text_heads", text_heads}, {"text_ff", text_ff},
           {"max_text_tokens", max_text_tokens}, {"max_frames", max_frames}, {"condition", condition_name(condition)},
-          {"time_to_arrival", time_to_arrival}};
+          {"time_to_arrival", time_to_arrival}, {"injection", injection_name(injection)}};
 }
 
 ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
@@ -97,6 +105,7 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
   c.max_frames = j.at("max_frames");
   c.condition = condition_from_name(j.at("condition"));
   c.time_to_arrival = j.value("time_to_arrival", false);  // absent in checkpoints before it existed
+  c.injection = injection_from_name(j.value("injection", "add"));  // likewise
   return c;
 }
 
@@ -246,6 +255,12 @@ torch::Tensor DecoderLayerImpl::forward(torch::Tensor x, const torch::Tensor& fr
   return norm3_(x + drop_(linear(drop_(torch::gelu(linear(x, ff1_))), ff2_)));
 }
 
+void DecoderLayerImpl::zero_output() {
+  torch::NoGradGuard no_grad;
+  norm3_->weight.zero_();
+  norm3_->bias.zero_();
+}
+
 EncoderLayerImpl::EncoderLayerImpl(int d, int heads, int ff, double dropout) {
   self_ = register_module("self_attn", Attention(d, heads, dropout));
   ff1_ = register_module("linear1", torch::nn::Linear(d, ff));
@@ -317,6 +332,11 @@ DenoiserImpl::DenoiserImpl(const ModelConfig& c, std::int64_t vocab) : config_(c
     torch::NoGradGuard no_grad;
     cond_proj_->weight.zero_();
     cond_proj_->bias.zero_();
+    if (c.injection == Injection::cross_attention) {
+      // Its output starts at 0 too, so z̃ = z at the first fine-tuning step as with `add`.
+      condition_layer_ = register_module("condition_injection", DecoderLayer(d, c.heads, c.ff, c.dropout));
+      condition_layer_->zero_output();
+    }
   }
   if (c.time_to_arrival) {
     // Zero-initialised like the condition: fine-tuning starts at the pretrained model.
@@ -344,15 +364,19 @@ torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tenso
   TORCH_CHECK(x_t.size(2) == kFeatureDim, "motion must be [B, N, 263]");
   TORCH_CHECK(n <= pe_.size(0), "at most ", pe_.size(0), " frames");
   if (pe_.device() != x_t.device()) pe_ = pe_.to(x_t.device());
-  // Timestep token e_t = MLP(PE[t]); memory z̃_t = text_proj(text) + e_t + Linear(c).
+  // Timestep token e_t = MLP(PE[t]); memory z_t = text_proj(text) + e_t, then z̃_t = z_t + p with
+  // p = Linear(c) (add), or z̃_t = z_t + DecoderLayer(z_t, memory = p) (the CA ablation).
   auto e_t = linear(torch::silu(linear(pe_.index_select(0, t), time1_)), time2_);  // [B, d]
   auto bias = e_t;
+  torch::Tensor p;
   if (cond_proj_) {
     TORCH_CHECK(c.cond.defined() && c.cond.size(1) == cond_proj_->weight.size(1), "the model needs a ",
                 cond_proj_->weight.size(1), "-dim condition vector");
-    bias = bias + linear(c.cond.to(e_t.dtype()), cond_proj_);
+    p = linear(c.cond.to(e_t.dtype()), cond_proj_);  // [B, d]
+    if (!condition_layer_) bias = bias + p;
   }
   auto memory = linear(c.text, text_proj_) + bias.unsqueeze(1);
+  if (condition_layer_) memory = memory + condition_layer_->forward(memory, c.text_pad, p.unsqueeze(1), {});
   auto h = linear(x_t, input_) + pe_.index({Slice(0, n)}).unsqueeze(0);
   if (arrival_proj_) {
     // Frames left to each sequence's last valid frame (0 there and on the padding after it).

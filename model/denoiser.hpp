@@ -23,6 +23,13 @@ int condition_dim(Condition c);  // 0, 198, 135
 /// ([x¹ 66, x¹−x⁰ 66, x^N 66, o 3]): [x¹, x¹−x⁰, x^N] or [x¹, x¹−x⁰, o]. [.., 201] → [.., D_c].
 torch::Tensor condition_vector(const torch::Tensor& conditions201, Condition c);
 
+/// How the P&R condition p = Linear(c) reaches the memory (diffusion-model.md §2): added to every
+/// memory token (the paper's model), or the supplementary's "CA" ablation, z̃ = z + DecoderLayer(z,
+/// memory = p), one decoder layer over the memory tokens that cross-attends to p.
+enum class Injection { add, cross_attention };
+Injection injection_from_name(const std::string& name);  // "add", "ca"
+std::string injection_name(Injection i);
+
 struct ModelConfig {
   int latent = 512, layers = 8, heads = 4, ff = 1024;
   double dropout = 0.1;
@@ -34,6 +41,7 @@ struct ModelConfig {
   // P&R's goal is at the last frame, which MDM's positions from the start do not mark; the demo's
   // minutes-trained model ended most motions upright instead of reaching without it.
   bool time_to_arrival = false;
+  Injection injection = Injection::add;
 
   static ModelConfig reference();  // the paper's size: 26.3 M parameters without the text encoder
   static ModelConfig small();      // a CPU size for tests and the demo
@@ -91,6 +99,9 @@ class DecoderLayerImpl : public torch::nn::Module {
   DecoderLayerImpl(int d, int heads, int ff, double dropout);
   torch::Tensor forward(torch::Tensor x, const torch::Tensor& frame_pad, const torch::Tensor& memory,
                         const torch::Tensor& memory_pad);
+  /// Zeroes the last LayerNorm's gain and bias, so the layer's output starts at 0 (used where the
+  /// layer's output is added to something that must start unchanged: the CA injection).
+  void zero_output();
 
  private:
   Attention self_{nullptr}, cross_{nullptr};
@@ -160,6 +171,7 @@ class DenoiserImpl : public torch::nn::Module {
   TextEncoder text_{nullptr};
   torch::nn::Linear input_{nullptr}, time1_{nullptr}, time2_{nullptr}, text_proj_{nullptr}, cond_proj_{nullptr},
       arrival_proj_{nullptr}, output_{nullptr};
+  DecoderLayer condition_layer_{nullptr};  // Injection::cross_attention only
   torch::nn::ModuleList layers_;
   torch::nn::Dropout pos_drop_{nullptr};
   torch::Tensor pe_;

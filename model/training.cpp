@@ -194,12 +194,13 @@ TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer,
 }
 
 TrainingState fine_tuning_state(const TrainingState& pre, Condition condition, const std::vector<std::string>& captions,
-                                double lr, std::uint64_t seed, bool time_to_arrival) {
+                                double lr, std::uint64_t seed, bool time_to_arrival, Injection injection) {
   Tokenizer tok = pre.tokenizer;
   const int added = tok.extend(captions);
   ModelConfig c = pre.config;
   c.condition = condition;
   c.time_to_arrival = time_to_arrival;
+  c.injection = injection;
   TrainingState s = new_training_state(c, tok, pre.mean, pre.std, lr, pre.device, seed);
   const auto fresh = copy_matching_parameters(*pre.ema, *s.model);
   copy_matching_parameters(*s.model, *s.ema);
@@ -315,18 +316,21 @@ StepLoss train_step(TrainingState& s, const std::vector<MotionItem>& items, cons
   return {loss.total.item<double>(), loss.simple.item<double>(), loss.joint.item<double>()};
 }
 
-void save_checkpoint(const std::string& path, const TrainingState& s) {
+void save_checkpoint(const std::string& path, const TrainingState& s, bool ema_only) {
   torch::serialize::OutputArchive root, model, ema, optim;
-  s.model->save(model);
   s.ema->save(ema);
-  s.optimizer->save(optim);
-  root.write("model", model);
   root.write("ema", ema);
-  root.write("optimizer", optim);
+  if (!ema_only) {
+    s.model->save(model);
+    s.optimizer->save(optim);
+    root.write("model", model);
+    root.write("optimizer", optim);
+  }
   nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
                          {"model_code", kModelCode}, {"config", s.config.to_json()},
                          {"tokenizer", s.tokenizer.to_json()}, {"step", s.step}, {"info", s.info},
-                         {"lr", s.optimizer->param_groups()[0].options().get_lr()}};
+                         {"lr", s.optimizer->param_groups()[0].options().get_lr()},
+                         {"ema_only", ema_only || s.ema_only}};
   root.write("meta", c10::IValue(meta.dump()));
   root.write("mean", s.mean.cpu());
   root.write("std", s.std.cpu());
@@ -368,12 +372,17 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
   TrainingState s = new_training_state(ModelConfig::from_json(meta.at("config")), Tokenizer::from_json(meta.at("tokenizer")),
                                        mean, std, meta.value("lr", 1e-4), device);
   torch::serialize::InputArchive model, ema, optim;
-  root.read("model", model);
+  s.ema_only = meta.value("ema_only", false);
   root.read("ema", ema);
-  root.read("optimizer", optim);
-  s.model->load(model);
   s.ema->load(ema);
-  s.optimizer->load(optim);
+  if (s.ema_only) {
+    copy_matching_parameters(*s.ema, *s.model);
+  } else {
+    root.read("model", model);
+    root.read("optimizer", optim);
+    s.model->load(model);
+    s.optimizer->load(optim);
+  }
   s.model->to(device);
   s.ema->to(device);
   for (auto& p : s.ema->parameters()) p.set_requires_grad(false);

@@ -58,6 +58,7 @@ struct TrainingState {
   std::int64_t step = 0;
   nlohmann::json info;  // stage, options, corpus and parent checkpoints (free-form, saved as JSON)
   torch::Device device = torch::kCPU;
+  bool ema_only = false;  // loaded from a released checkpoint: model = the EMA weights, no optimiser state
 };
 
 /// A fresh model (and its EMA copy and optimiser) for `config`, initialised from `seed`.
@@ -65,10 +66,11 @@ TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer,
                                  double lr, torch::Device device, std::uint64_t seed = 1);
 /// A fine-tuning state from a (pretrained) checkpoint: the pretrained EMA weights, a condition
 /// projection for `condition` (zero-initialised), the vocabulary extended by `captions`, a new optimiser;
-/// `time_to_arrival` adds the (zero-initialised) frames-to-the-end embedding (ModelConfig).
+/// `time_to_arrival` adds the (zero-initialised) frames-to-the-end embedding (ModelConfig);
+/// `injection` is how the condition reaches the memory (Injection::cross_attention: the CA ablation).
 TrainingState fine_tuning_state(const TrainingState& pretrained, Condition condition,
                                 const std::vector<std::string>& captions, double lr, std::uint64_t seed = 1,
-                                bool time_to_arrival = false);
+                                bool time_to_arrival = false, Injection injection = Injection::add);
 
 /// One optimisation step on a batch drawn from `items` (seeded by options.seed and state.step).
 /// Returns the losses {total, simple, joint}.
@@ -89,8 +91,11 @@ double evaluation_loss(TrainingState& state, const std::vector<MotionItem>& item
 /// forward pass that old weights would silently get wrong).
 inline constexpr int kCheckpointFormat = 1, kModelCode = 1;
 
-/// Writes the checkpoint atomically (temporary file, then rename).
-void save_checkpoint(const std::string& path, const TrainingState& state);
+/// Writes the checkpoint atomically (temporary file, then rename). `ema_only`: a released model,
+/// the EMA weights with the config, tokenizer, statistics and info but without the raw weights and
+/// the optimiser's state (a third of the size); it generates and can be fine-tuned from (--init)
+/// but not resumed.
+void save_checkpoint(const std::string& path, const TrainingState& state, bool ema_only = false);
 /// Reads a checkpoint; throws std::runtime_error naming the file when it is not one, or when its
 /// format or model-code version is not this build's (checkpoints from before the model-code field
 /// count as model code 1).

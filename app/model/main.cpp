@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   pr::model_cli::add_bench_features(*bench, rc);
   pr::model_cli::add_bench_model(*bench, rc);
   pr::model_cli::add_train(app, rc);
+  pr::model_cli::add_release(app, rc);
   pr::model_cli::add_generate(app, rc);
   pr::cli::add_run(app, rc);  // graphs with a generator node
   pr::cli::add_nodes(app, rc);

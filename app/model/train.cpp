@@ -18,7 +18,7 @@ namespace pr::model_cli {
 namespace {
 
 struct TrainArgs {
-  std::string out, init, resume, condition = "none", size = "small", device = "cpu";
+  std::string out, init, resume, condition = "none", size = "small", device = "cpu", injection = "add";
   std::vector<std::string> bvh, datasets;
   std::optional<int> steps, batch, max_frames, checkpoint_every;
   std::optional<double> lr, ema, p_uncond;
@@ -68,6 +68,9 @@ int run_train(const TrainArgs& a) {
   std::string stage;
   if (!a.resume.empty()) {
     state = model::load_checkpoint(a.resume, device);
+    if (state.ema_only)
+      throw std::runtime_error(a.resume + ": a released (EMA-only) checkpoint has no optimiser state to resume from; "
+                               "fine-tune from it with --init");
     o = options_from(state.info.at("options"));
     sources = state.info.at("sources");
     stage = state.info.at("stage");
@@ -98,7 +101,8 @@ int run_train(const TrainArgs& a) {
       const model::TrainingState pre = model::load_checkpoint(a.init, device);
       const auto condition = model::condition_from_name(a.condition);
       state = model::fine_tuning_state(pre, condition, captions, o.lr, o.seed,
-                                       a.time_to_arrival.value_or(condition != model::Condition::none));
+                                       a.time_to_arrival.value_or(condition != model::Condition::none),
+                                       model::injection_from_name(a.injection));
       state.info["parent_checkpoint"] = fs::absolute(a.init).string();
       // The pretraining corpus (BVH) and the curated sequences differ in body size and motion, so
       // the pretrained statistics put the new data far from N(0, 1); the model trains much faster in
@@ -113,6 +117,7 @@ int run_train(const TrainArgs& a) {
       model::ModelConfig cfg = model::ModelConfig::named(a.size);
       cfg.condition = model::condition_from_name(a.condition);
       cfg.time_to_arrival = a.time_to_arrival.value_or(cfg.condition != model::Condition::none);
+      cfg.injection = model::injection_from_name(a.injection);
       model::Tokenizer tok;
       tok.extend(captions);
       auto [mean, std] = model::feature_statistics(items);
@@ -178,6 +183,11 @@ void add_train(CLI::App& app, int& rc) {
   cmd->add_option("--joint-loss", a->joint_loss, "add L_joint (default: when fine-tuning)");
   cmd->add_option("--time-to-arrival", a->time_to_arrival,
                   "fine-tuning: add the frames-to-the-end embedding (default: with a P&R condition; a deviation, README)");
+  cmd->add_option("--injection", a->injection,
+                  "how the P&R condition reaches the memory: add (the paper) or ca (the supplementary's "
+                  "cross-attention ablation)")
+      ->check(CLI::IsMember({"add", "ca"}))
+      ->capture_default_str();
   cmd->add_option("--renormalise", a->renormalise,
                   "fine-tuning: normalise with the fine-tuning data's statistics, not the pretrained ones (default true)");
   cmd->add_option("--max-frames", a->max_frames, "frames per motion (default 150 pretraining, 256 fine-tuning)");
@@ -192,6 +202,42 @@ void add_train(CLI::App& app, int& rc) {
       return;
     }
     rc = run_reporting("train", [&] { return run_train(*a); });
+  });
+}
+
+void add_release(CLI::App& app, int& rc) {
+  struct Args {
+    std::string checkpoint, out;
+    std::vector<std::string> notes;
+  };
+  auto a = std::make_shared<Args>();
+  auto* cmd = app.add_subcommand(
+      "release", "write a model to publish: a checkpoint's EMA weights, config, tokenizer, statistics and "
+                 "provenance, without the optimiser state");
+  cmd->add_option("checkpoint", a->checkpoint, "checkpoint that train wrote")->required();
+  cmd->add_option("--out", a->out, "released checkpoint to write (and its provenance, OUT with .json)")->required();
+  cmd->add_option("--note", a->notes, "KEY=VALUE added to its provenance (info.release), e.g. corpus_sha256=...");
+  cmd->callback([a, &rc] {
+    rc = run_reporting("release", [&] {
+      model::TrainingState s = model::load_checkpoint(a->checkpoint);
+      nlohmann::json release = {{"from", fs::absolute(a->checkpoint).string()}, {"step", s.step}};
+      for (const std::string& n : a->notes) {
+        const auto eq = n.find('=');
+        if (eq == std::string::npos || eq == 0) throw std::invalid_argument("--note " + n + ": expected KEY=VALUE");
+        release[n.substr(0, eq)] = n.substr(eq + 1);
+      }
+      s.info["release"] = release;
+      model::save_checkpoint(a->out, s, /*ema_only=*/true);
+      // Beside it, its provenance for people and scripts: OUT with .json for its extension.
+      const nlohmann::json provenance = {{"model", fs::path(a->out).filename().string()},
+                                         {"step", s.step},
+                                         {"config", s.config.to_json()},
+                                         {"info", s.info}};
+      write_file_atomic(fs::path(a->out).replace_extension(".json").string(), provenance.dump(2) + "\n");
+      spdlog::info("release: {} (step {}, EMA weights only) → {} ({:.1f} MB)", a->checkpoint, s.step, a->out,
+                   fs::file_size(a->out) / 1e6);
+      return kOk;
+    });
   });
 }
 

@@ -382,6 +382,53 @@ TEST(Diffusion, TimeToArrivalStartsAtZeroIsUsedAndSaved) {
   EXPECT_FALSE(ModelConfig::from_json(old).time_to_arrival);
 }
 
+// The supplementary's CA injection (ModelConfig::injection): z̃ = z + DecoderLayer(z, memory = p).
+// It starts at the pretrained model (its output LayerNorm is zeroed), the condition reaches the
+// output through it once it has weights, and it is saved with the config.
+TEST(Diffusion, CrossAttentionInjectionStartsAtThePretrainedModelAndCarriesTheCondition) {
+  const auto items = toy_corpus();
+  TrainingState pre = tiny_state(Condition::none, items);
+  TrainingState ft = fine_tuning_state(pre, Condition::object_location, {}, 5e-5, 1, false, Injection::cross_attention);
+  ASSERT_EQ(ft.config.injection, Injection::cross_attention);
+  bool has_layer = false;
+  for (const auto& p : ft.model->named_parameters()) has_layer |= p.key().rfind("condition_injection.", 0) == 0;
+  EXPECT_TRUE(has_layer);
+  torch::NoGradGuard ng;
+  pre.ema->eval();
+  ft.model->eval();
+  Conditioning c = conditioning_for(pre, 2, 7);
+  Conditioning cf = c;
+  cf.cond = torch::randn({2, 135});
+  auto x = torch::randn({2, 7, kFeatureDim});
+  auto t = torch::tensor({4, 44}, torch::kInt64);
+  EXPECT_LT((pre.ema->forward(x, t, c) - ft.model->forward(x, t, cf)).abs().max().item<double>(), 1e-6);
+
+  for (auto& p : ft.model->named_parameters())
+    if (p.key().rfind("condition_injection.", 0) == 0 || p.key().rfind("embed_condition.", 0) == 0)
+      p.value().normal_(0, 0.3);
+  const auto a = ft.model->forward(x, t, cf);
+  Conditioning other = cf;
+  other.cond = cf.cond + 1.0;
+  EXPECT_GT((ft.model->forward(x, t, other) - a).abs().max().item<double>(), 1e-3);  // c reaches the output
+  // Through the layer, not added: the same weights with plain addition give something else.
+  ModelConfig added = ft.config;
+  added.injection = Injection::add;
+  Denoiser plain(added, ft.tokenizer.size());
+  copy_matching_parameters(*ft.model, *plain);
+  plain->eval();
+  EXPECT_GT((plain->forward(x, t, cf) - a).abs().max().item<double>(), 1e-3);
+
+  const std::string path = test::temp_dir("ca") + "/ft.pt";
+  ft.info["stage"] = "test";
+  save_checkpoint(path, ft);
+  TrainingState r = load_checkpoint(path);
+  EXPECT_EQ(r.config.injection, Injection::cross_attention);
+  r.model->eval();
+  EXPECT_TRUE(torch::equal(r.model->forward(x, t, cf), a));
+  EXPECT_EQ(injection_from_name("ca"), Injection::cross_attention);
+  EXPECT_THROW(injection_from_name("concat"), std::invalid_argument);
+}
+
 TEST(Dno, DecorrelationOfAConstantNoiseCountsEveryLevel) {
   // Length 4: levels of length 4 and 2, each contributes mean(z·roll z)² = 1.
   EXPECT_NEAR(decorrelation(torch::ones({3, 4})).item<double>(), 2.0, 1e-12);

@@ -100,6 +100,42 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
   for (const auto& f : fs::directory_iterator(plain))
     if (f.path().extension() == ".npy")
       EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(again) / f.path().filename()).string()).data);
+  // A released model (EMA weights only, provenance added) generates the same motion, is smaller,
+  // can be fine-tuned from, and refuses to be resumed.
+  const std::string rel = d + "/released.pt";
+  ASSERT_EQ(test::run_binary("release " + ft + " --out " + rel + " --note corpus_sha256=abc123", d + "/release.log"), 0)
+      << test::read_text(d + "/release.log");
+  EXPECT_LT(fs::file_size(rel), fs::file_size(ft) / 2);
+  {
+    const model::TrainingState r = model::load_checkpoint(rel);
+    EXPECT_TRUE(r.ema_only);
+    EXPECT_EQ(r.step, 6);
+    EXPECT_EQ(r.info["release"]["corpus_sha256"], "abc123");
+    EXPECT_EQ(r.info["stage"], "finetune");
+    const json provenance = read_json(d + "/released.json");
+    EXPECT_EQ(provenance["step"], 6);
+    EXPECT_EQ(provenance["info"]["release"]["corpus_sha256"], "abc123");
+    EXPECT_EQ(provenance["config"]["condition"], "object-location");
+  }
+  const std::string from_release = d + "/pred-release";
+  ASSERT_EQ(test::run_binary("generate --checkpoint " + rel + " --dataset " + ds + " --out " + from_release +
+                                 " --steps 5 --seed 4 --threads 1",
+                             d + "/gen-release.log"),
+            0)
+      << test::read_text(d + "/gen-release.log");
+  for (const auto& f : fs::directory_iterator(plain))
+    if (f.path().extension() == ".npy")
+      EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(from_release) / f.path().filename()).string()).data);
+  EXPECT_EQ(test::run_binary("train --resume " + rel + " --steps 8 --out " + d + "/no.pt --threads 1", d + "/no.log"), 65);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/no.log"), "released (EMA-only)")) << test::read_text(d + "/no.log");
+  EXPECT_FALSE(fs::exists(d + "/no.pt"));
+  ASSERT_EQ(test::run_binary("train --init " + rel + " --dataset " + ds + " --condition goal-pose --steps 2 --batch 4 --out " + d +
+                                 "/ft2.pt --threads 1",
+                             d + "/ft2.log"),
+            0)
+      << test::read_text(d + "/ft2.log");
+  EXPECT_EQ(test::run_binary("release " + d + "/missing.pt --out " + d + "/r2.pt", d + "/r2.log"), 65);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/r2.log"), "missing.pt")) << test::read_text(d + "/r2.log");
   // evaluate reads the predictions: every test sequence evaluated, none skipped.
   ASSERT_EQ(test::run_binary("evaluate --strict --dataset " + ds + " --pred " + plain + " --method plain --condition object-location --pred " +
                                  lopt + " --method lopt --condition object-location --out " + d + "/eval",
