@@ -2,6 +2,7 @@
 // Subcommands of the primereach tool. Each returns a process exit code:
 // 0 ok, 64 usage or configuration error, 65 unusable input, 70 a fatal error during the run.
 #include <CLI/CLI.hpp>
+#include <functional>
 #include <string>
 
 #include "graphs/graph_spec.hpp"
@@ -9,6 +10,10 @@
 namespace pr::cli {
 
 inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
+
+/// Runs a command's body and turns what it throws into the exit code, logged as "what: message":
+/// ConfigError and std::invalid_argument 64, DataError 65, anything else 70.
+int report_errors(const std::string& what, const std::function<int()>& body);
 
 /// The data path: --data, else $PRIMEREACH_DATA, else ../shared/data.
 std::string default_data_dir();
@@ -36,6 +41,7 @@ void add_live(CLI::App& app, int& rc);
 void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cmds.cpp)
 void add_view(CLI::App& app, int& rc);    // view DATASET --out PAGE.html (app/view_cmd.cpp)
 void add_render(CLI::App& app, int& rc);  // render DATASET --id ID --out FILE (app/render_cmd.cpp)
+void add_corpus(CLI::App& app, int& rc);          // corpus --out DIR (app/corpus_cmd.cpp)
 void add_slurm(CLI::App& app, int& rc);           // slurm curate (app/slurm_cmd.cpp)  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.

@@ -29,7 +29,7 @@ int view(const ViewArgs& a) {
     return kUsage;
   }
   for (std::size_t i = 0; i < a.preds.size(); ++i) o.preds.push_back({a.preds[i], a.methods.empty() ? "" : a.methods[i]});
-  try {
+  return report_errors("view " + a.dataset, [&] {
     const viewer::ViewResult r = viewer::write_view_page(o);
     std::string names;
     for (const std::string& m : r.methods) names += (names.empty() ? "" : ", ") + m;
@@ -40,16 +40,7 @@ int view(const ViewArgs& a) {
       spdlog::error("view: the page was written without: {}", dropped);
     }
     return r.ok() ? kOk : kDataErr;
-  } catch (const std::invalid_argument& e) {
-    spdlog::error("view: {}", e.what());
-    return kUsage;
-  } catch (const DataError& e) {
-    spdlog::error("view {}: {}", a.dataset, e.what());
-    return kDataErr;
-  } catch (const std::exception& e) {
-    spdlog::error("view {}: {}", a.dataset, e.what());
-    return kSoftware;
-  }
+  });
 }
 
 }  // namespace
