@@ -63,6 +63,10 @@ void add_demo(CLI::App& app, int& rc) {
       ->check(CLI::IsMember({"right", "either"}))
       ->capture_default_str();
   cmd->add_option("--seed", o->model.seed, "seed of training and generation")->capture_default_str();
+  cmd->add_option("--released", o->model.released,
+                  "folder of released models (small-text.pt, small-goal-pose.pt, small-object-location.pt) evaluated "
+                  "beside the ones the demo trains, when present")
+      ->capture_default_str();
   cmd->callback([o, &rc] {
     auto t0 = std::chrono::steady_clock::now();
     warn_if_blas_slow();
@@ -174,7 +178,7 @@ void add_demo(CLI::App& app, int& rc) {
     views.renders = o->out + "/renders";
     if (with_model) {
       views.split = "test";  // the split that was generated
-      for (const GeneratedMethod& g : generated_methods(o->out)) {
+      for (const GeneratedMethod& g : generated_methods(o->out, o->model.released)) {
         const ShownMethod shown{o->out + "/predictions/" + g.slug,
                                 g.condition.empty() ? g.name : fmt::format("{} ({})", g.name, g.condition)};
         views.methods.push_back(shown);

@@ -38,7 +38,7 @@ int run_model_command(const std::vector<std::string>& args) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : kSoftware;
 }
 
-std::vector<GeneratedMethod> generated_methods(const std::string& out) {
+std::vector<GeneratedMethod> generated_methods(const std::string& out, const std::string& released) {
   const std::string models = out + "/models", pre = models + "/pretrained.pt";
   std::vector<GeneratedMethod> methods{{"mdm-zero-shot", "MDM (zero-shot)", pre, "", false},
                                        {"mdm-fine-tuned", "MDM (fine-tuned)", models + "/finetuned-none.pt", "", false}};
@@ -46,6 +46,18 @@ std::vector<GeneratedMethod> generated_methods(const std::string& out) {
     methods.push_back({"dno-zero-shot-" + cond, "DNO (zero-shot)", pre, cond, true});
     methods.push_back({"pr-" + cond, "P&R w/o L_opt", models + "/finetuned-" + cond + ".pt", cond, false});
     methods.push_back({"pr-lopt-" + cond, "P&R w/ L_opt", models + "/finetuned-" + cond + ".pt", cond, true});
+  }
+  // The supplementary's condition-injection ablation: CA instead of addition, object location.
+  methods.push_back({"pr-ca-object-location", "P&R (CA) w/o L_opt", models + "/finetuned-object-location-ca.pt",
+                     "object-location", false});
+  if (released.empty()) return methods;
+  if (const std::string text = released + "/small-text.pt"; fs::exists(text))
+    methods.push_back({"released-mdm-fine-tuned", "MDM (fine-tuned, released)", text, "", false});
+  for (const std::string cond : {"goal-pose", "object-location"}) {
+    const std::string model = released + "/small-" + cond + ".pt";
+    if (!fs::exists(model)) continue;
+    methods.push_back({"released-pr-" + cond, "P&R w/o L_opt (released)", model, cond, false});
+    methods.push_back({"released-pr-lopt-" + cond, "P&R w/ L_opt (released)", model, cond, true});
   }
   return methods;
 }
@@ -76,17 +88,26 @@ int run_model_stage(const ModelStageOptions& o) {
     args.insert(args.end(), o.train_datasets.begin(), o.train_datasets.end());
   }
   run(args);
-  // 2. Fine-tuning: text only (MDM fine-tuned), goal pose and object location (P&R).
-  for (const std::string cond : {"none", "goal-pose", "object-location"}) {
-    std::vector<std::string> a{"train", "--init", pre, "--condition", cond, "--out", models + "/finetuned-" + cond + ".pt",
-                               "--steps", std::to_string(o.finetune_steps), "--batch", std::to_string(o.finetune_batch),
-                               "--lr", fmt::format("{}", o.finetune_lr), "--seed", std::to_string(o.seed)};
+  // 2. Fine-tuning: text only (MDM fine-tuned), goal pose and object location (P&R), and object
+  // location with the CA injection (the ablation's row).
+  struct FineTune {
+    std::string condition, injection, file;
+  };
+  for (const FineTune& f : {FineTune{"none", "add", "finetuned-none.pt"}, FineTune{"goal-pose", "add", "finetuned-goal-pose.pt"},
+                            FineTune{"object-location", "add", "finetuned-object-location.pt"},
+                            FineTune{"object-location", "ca", "finetuned-object-location-ca.pt"}}) {
+    std::vector<std::string> a{"train", "--init", pre, "--condition", f.condition, "--injection", f.injection, "--out",
+                               models + "/" + f.file, "--steps", std::to_string(o.finetune_steps), "--batch",
+                               std::to_string(o.finetune_batch), "--lr", fmt::format("{}", o.finetune_lr), "--seed",
+                               std::to_string(o.seed)};
     a.push_back("--dataset");
     a.insert(a.end(), o.train_datasets.begin(), o.train_datasets.end());
     run(a);
   }
   // 3. Generation of the test split, one folder per method.
-  const std::vector<GeneratedMethod> methods = generated_methods(o.out);
+  const std::vector<GeneratedMethod> methods = generated_methods(o.out, o.released);
+  if (methods.size() == generated_methods(o.out).size())
+    spdlog::info("demo: no released models in {} (scripts/train-release.sh makes them)", o.released);
   for (const GeneratedMethod& m : methods) {
     std::vector<std::string> a{"generate", "--checkpoint", m.checkpoint, "--dataset", o.eval_dataset, "--out",
                                preds + "/" + m.slug, "--method", m.name, "--seed", std::to_string(o.seed), "--batch",

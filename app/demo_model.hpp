@@ -26,15 +26,19 @@ struct ModelStageOptions {
   bool dno_checkpoint = false;
   int threads = 0;
   unsigned long seed = 1;
+  // Released models (scripts/train-release.sh: small-text.pt, small-goal-pose.pt,
+  // small-object-location.pt), evaluated beside the minutes-trained ones when they are there.
+  std::string released = "models";
 };
 
 /// A method of the paper's table as the model stage generates it: its predictions are in
-/// OUT/predictions/<slug>; condition is its table block (empty: both, as MDM's).
+/// OUT/predictions/<slug>; condition is its table block (empty: both, as MDM's). With `released`,
+/// also the released models found there (rows marked "(released)").
 struct GeneratedMethod {
   std::string slug, name, checkpoint, condition;
   bool dno = false;
 };
-std::vector<GeneratedMethod> generated_methods(const std::string& out);
+std::vector<GeneratedMethod> generated_methods(const std::string& out, const std::string& released = "");
 
 /// Pretrain → fine-tune (text, goal pose, object location) → generate every method → evaluate;
 /// prints the table. Returns an exit code; throws std::runtime_error when a stage fails.

@@ -18,7 +18,7 @@ namespace {
 bool is_model_command(int argc, char** argv) {
   if (argc < 2) return false;
   const std::string a = argv[1];
-  if (a == "train" || a == "generate" || a == "nodes") return true;
+  if (a == "train" || a == "release" || a == "generate" || a == "nodes") return true;
   if (a == "live")
     for (int i = 2; i < argc; ++i)
       if (std::strcmp(argv[i], "--checkpoint") == 0 || std::strncmp(argv[i], "--checkpoint=", 13) == 0) return true;
@@ -69,10 +69,14 @@ int main(int argc, char** argv) {
   pr::cli::add_live(app, rc);
   pr::cli::add_shard_commands(app, rc);
   pr::cli::add_slurm(app, rc);
+  pr::cli::add_corpus(app, rc);
   pr::cli::add_view(app, rc);
   pr::cli::add_render(app, rc);
   // Served by primereach-model (main hands them over before parsing); listed so --help shows them.
   app.add_subcommand("train", "train the diffusion model: text pretraining, fine-tuning with conditions (primereach-model)")
+      ->allow_extras();
+  app.add_subcommand("release", "a checkpoint's EMA weights and provenance without optimiser state, to publish "
+                                "(primereach-model)")
       ->allow_extras();
   app.add_subcommand("generate", "generate the test split of a curated dataset from a checkpoint (primereach-model)")
       ->allow_extras();
