@@ -16,25 +16,20 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 const std::string kSmall = " --minutes 1 --objects 6 --no-mocap --jobs 2 --threads 2";
 
 TEST(Corpus, ReachesItsSequencesWithATestSplitAndSaysHowItWasMade) {
   const std::string d = test::temp_dir("corpus") + "/c";
   ASSERT_EQ(test::run_binary("corpus --out " + d + " --sequences 40 --seed 3" + kSmall, d + ".log"), 0)
       << test::read_text(d + ".log");
-  const json c = read_json(d + "/corpus.json");
+  const json c = test::read_json(d + "/corpus.json");
   EXPECT_GE(c["sequences"].get<int>(), 40);
   EXPECT_EQ(c["train"].get<int>() + c["test"].get<int>(), c["sequences"].get<int>());
   EXPECT_GT(c["test"].get<int>(), 0);
   EXPECT_GT(c["train"].get<int>(), c["test"].get<int>());
   EXPECT_EQ(c["dataset_sha256"], eval::dataset_checksum(d + "/dataset"));
   // What corpus.json counts is what the dataset holds.
-  const json index = read_json(d + "/dataset/index.json");
+  const json index = test::read_json(d + "/dataset/index.json");
   int with_motion = 0;
   std::set<std::string> recordings;
   for (const auto& s : index["sequences"]) {
@@ -51,13 +46,13 @@ TEST(Corpus, ReachesItsSequencesWithATestSplitAndSaysHowItWasMade) {
   ASSERT_EQ(test::run_binary("corpus --out " + d + " --sequences 40 --seed 3" + kSmall, d + "-2.log"), 0)
       << test::read_text(d + "-2.log");
   EXPECT_EQ(fs::last_write_time(d + "/recordings/scene-3-0/ground_truth.json"), stamp);
-  EXPECT_EQ(read_json(d + "/corpus.json")["dataset_sha256"], c["dataset_sha256"]);
+  EXPECT_EQ(test::read_json(d + "/corpus.json")["dataset_sha256"], c["dataset_sha256"]);
 
   // Another seed: recordings with other seeds, another dataset.
   const std::string e = test::temp_dir("corpus") + "/other";
   ASSERT_EQ(test::run_binary("corpus --out " + e + " --sequences 10 --seed 4" + kSmall, e + ".log"), 0)
       << test::read_text(e + ".log");
-  const json o = read_json(e + "/corpus.json");
+  const json o = test::read_json(e + "/corpus.json");
   std::set<std::uint64_t> seeds;
   for (const auto& r : c["recordings"]) seeds.insert(r["seed"].get<std::uint64_t>());
   for (const auto& r : o["recordings"]) EXPECT_EQ(seeds.count(r["seed"].get<std::uint64_t>()), 0u) << r.dump();

@@ -251,11 +251,6 @@ const Curated& curated() {
   return c;
 }
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 const json* row(const json& metrics, const std::string& method, const std::string& dataset = "generated") {
   for (const json& a : metrics["aggregate"])
     if (a["method"] == method && a["dataset"] == dataset) return &a;
@@ -267,7 +262,7 @@ TEST(EvaluateCommand, GroundTruthAndStaticRowsOnCuratedGeneratedData) {
   const std::string out = test::temp_dir("eval_gt") + "/res";
   ASSERT_EQ(test::run_binary("evaluate --dataset " + c.dir + " --out " + out, out + ".log"), 0)
       << test::read_text(out + ".log");
-  const json m = read_json(out + "/metrics.json");
+  const json m = test::read_json(out + "/metrics.json");
   std::size_t test_with_motion = 0;
   for (const json& s : c.index["sequences"]) test_with_motion += s["split"] == "test" && s["n_frames"] > 0;
   ASSERT_GT(test_with_motion, 0u);
@@ -305,7 +300,7 @@ TEST(EvaluateCommand, GroundTruthAndStaticRowsOnCuratedGeneratedData) {
   EXPECT_EQ(std::count(svg.begin(), svg.end(), '\n') > 6, true);
   EXPECT_NE(svg.find("<polyline"), std::string::npos);
   // The sweep: Prime Success never falls as δ grows (σ fixed), and at the defaults it is the table's.
-  const json sweep = read_json(out + "/sensitivity.json");
+  const json sweep = test::read_json(out + "/sensitivity.json");
   for (const json& curve : sweep["curves"])
     for (const json& per_sigma : curve["prime_success"])
       for (std::size_t i = 1; i < per_sigma.size(); ++i) EXPECT_GE(per_sigma[i].get<double>(), per_sigma[i - 1].get<double>());
@@ -339,7 +334,7 @@ TEST(EvaluateCommand, BadPredictionsAreSkippedAndCountedNeverAveraged) {
                              out + ".log"),
             0)
       << test::read_text(out + ".log");
-  const json m = read_json(out + "/metrics.json");
+  const json m = test::read_json(out + "/metrics.json");
   const json* r = row(m, "Copy");
   ASSERT_NE(r, nullptr);
   EXPECT_EQ((*r)["n"], ids.size() - 3);
@@ -372,7 +367,7 @@ TEST(EvaluateCommand, RefusesWhatItCannotEvaluate) {
             64);  // no such predictions folder
   EXPECT_EQ(test::run_binary("evaluate --dataset " + ds + " --out " + d + "/r", d + "/3.log"), 0)
       << test::read_text(d + "/3.log");
-  const json m = read_json(d + "/r/metrics.json");
+  const json m = test::read_json(d + "/r/metrics.json");
   EXPECT_EQ(m["dataset"]["without_motion"], 1u);  // the body-less sequence is counted, not evaluated
   EXPECT_EQ(m["dataset"]["evaluated"], 1u);
 }

@@ -17,11 +17,6 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 // The evaluation tests' four generated recordings (the seeded split, by name, makes one of them test).
 const std::string& dataset() {
   static const std::string dir = [] {
@@ -35,7 +30,7 @@ const std::string& dataset() {
 }
 
 int test_sequences(const std::string& ds) {
-  const json index = read_json(ds + "/index.json");
+  const json index = test::read_json(ds + "/index.json");
   int n = 0;
   for (const auto& s : index["sequences"]) n += s["split"] == "test" && s["n_frames"].get<int>() > 0;
   return n;
@@ -80,7 +75,7 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
                              d + "/lopt.log"),
             0)
       << test::read_text(d + "/lopt.log");
-  const json g = read_json(lopt + "/generation.json");
+  const json g = test::read_json(lopt + "/generation.json");
   EXPECT_EQ(g["seed"], 4);
   EXPECT_EQ(g["condition"], "object-location");
   EXPECT_EQ(g["dno"]["iterations"], 2);
@@ -112,7 +107,7 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
     EXPECT_EQ(r.step, 6);
     EXPECT_EQ(r.info["release"]["corpus_sha256"], "abc123");
     EXPECT_EQ(r.info["stage"], "finetune");
-    const json provenance = read_json(d + "/released.json");
+    const json provenance = test::read_json(d + "/released.json");
     EXPECT_EQ(provenance["step"], 6);
     EXPECT_EQ(provenance["info"]["release"]["corpus_sha256"], "abc123");
     EXPECT_EQ(provenance["config"]["condition"], "object-location");
@@ -142,7 +137,7 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
                              d + "/eval.log"),
             0)
       << test::read_text(d + "/eval.log");
-  const json m = read_json(d + "/eval/metrics.json");
+  const json m = test::read_json(d + "/eval/metrics.json");
   int rows = 0;
   for (const auto& r : m["per_sequence"]) rows += r["method"] == "lopt";
   EXPECT_EQ(rows, n_test);
@@ -173,7 +168,7 @@ TEST(ModelCommands, GeneratorNodeInACurationGraph) {
 
   const int n_test = test_sequences(d + "/ds");
   ASSERT_GT(n_test, 0);
-  const json m = read_json(d + "/eval/metrics.json");
+  const json m = test::read_json(d + "/eval/metrics.json");
   int rows = 0;
   for (const auto& r : m["per_sequence"]) rows += r["method"] == "P&R w/o L_opt";
   EXPECT_EQ(rows, n_test);

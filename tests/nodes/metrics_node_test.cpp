@@ -21,11 +21,6 @@ namespace {
 
 constexpr double kDeg = M_PI / 180;
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 // A canonical sequence of 20 frames (plus s−1 and e+1) walking along +Z, gaze 12° above f⁰.
 Sequence sequence(const std::string& recording, int index) {
   Sequence s;
@@ -93,7 +88,7 @@ TEST(MetricsNode, EvaluatesTheTestSplitWithThetaFromTheTrainingGaze) {
   const auto out = test::run_nodes(in, std::move(nodes));
   EXPECT_EQ(test::payloads<Sequence>(out).size(), 4u);  // forwarded
 
-  const json m = read_json(d + "/res/metrics.json");
+  const json m = test::read_json(d + "/res/metrics.json");
   EXPECT_EQ(m["theta0"]["d"]["source"], "fitted");
   EXPECT_NEAR(m["theta0"]["d"]["deg"].get<double>(), -12.0, 1e-9);
   EXPECT_EQ(m["theta0"]["d"]["gaze_frames"], 40u);  // the training recording's two sequences
@@ -148,7 +143,7 @@ TEST(MetricsNode, ScoresGeneratedSequencesFromTheStream) {
   const auto out = test::run_nodes(in, std::move(nodes));
   EXPECT_EQ(test::payloads<GeneratedSequence>(out).size(), 4u);  // forwarded
 
-  const json m = read_json(d + "/res/metrics.json");
+  const json m = test::read_json(d + "/res/metrics.json");
   json row;
   for (const json& a : m["aggregate"])
     if (a["method"] == "gen" && a["dataset"] == "d") row = a;
@@ -181,7 +176,7 @@ TEST(MetricsNode, InTheCurationGraphMatchesTheEvaluateCommand) {
       << test::read_text(d + "/1.log");
   ASSERT_EQ(test::run_binary("evaluate --dataset " + d + "/ds --out " + d + "/cmd", d + "/2.log"), 0)
       << test::read_text(d + "/2.log");
-  const json node = read_json(d + "/node/metrics.json"), cmd = read_json(d + "/cmd/metrics.json");
+  const json node = test::read_json(d + "/node/metrics.json"), cmd = test::read_json(d + "/cmd/metrics.json");
   EXPECT_NEAR(node["theta0"]["generated"]["rad"].get<double>(), cmd["theta0"]["generated"]["rad"].get<double>(), 1e-6);
   // The same ground-truth rows, sequence by sequence (the command adds Static after them).
   std::vector<json> node_rows, cmd_rows;

@@ -68,6 +68,12 @@ std::string read_text(const std::string& path) {
   return ss.str();
 }
 
+nlohmann::json read_json(const std::string& path) {
+  std::ifstream in(path);
+  EXPECT_TRUE(in) << path;
+  return nlohmann::json::parse(in);
+}
+
 std::vector<std::vector<std::string>> discarded_rows(const std::string& dataset_dir) {
   std::istringstream csv(read_text(dataset_dir + "/discarded.csv"));
   std::string line;

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "nodes/io/csv.hpp"
 #include "nodes/node.hpp"
@@ -73,6 +74,8 @@ std::vector<BodyPose> humanml3d_clip();
 
 void write_text(const std::string& path, const std::string& text);
 std::string read_text(const std::string& path);
+/// A JSON file, parsed (a missing file fails the test and throws).
+nlohmann::json read_json(const std::string& path);
 
 /// The rows of a dataset's discarded.csv (after its header), split at commas (no field is quoted).
 std::vector<std::vector<std::string>> discarded_rows(const std::string& dataset_dir);

@@ -57,12 +57,6 @@ const Fixture& fixture() {
   return f;
 }
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  EXPECT_TRUE(in) << path;
-  return json::parse(in);
-}
-
 // The projection as the sidecar documents it, written here from K, R, t (not the renderer's code).
 struct SidecarCamera {
   Eigen::Matrix3d K, R;
@@ -106,7 +100,7 @@ TEST(Render, StillShowsEachPanelsJointsWhereTheCameraProjectsThem) {
             0)
       << test::read_text(f.dir + "/still.log");
   const viewer::Image img = viewer::read_png(out);
-  const json side = read_json(out + ".json");
+  const json side = test::read_json(out + ".json");
   ASSERT_EQ(side["panels"].size(), 2u);
   EXPECT_EQ(side["panels"][0]["method"], "Ground truth");
   EXPECT_EQ(side["panels"][1]["method"], "Shifted");
@@ -192,7 +186,7 @@ TEST(Render, AShorterMotionHoldsItsLastFrame) {
                              f.dir + "/held.log"),
             0)
       << test::read_text(f.dir + "/held.log");
-  const json side = read_json(out + ".json");
+  const json side = test::read_json(out + ".json");
   ASSERT_EQ(side["panels"].size(), 2u);
   EXPECT_EQ(side["panels"][1]["method"], "pred-half");  // the folder's name
   EXPECT_EQ(side["panels"][1]["frames"], n);
@@ -228,7 +222,7 @@ TEST(Render, VideosHaveOneFramePerMotionFrameAt20FpsAndShowTheStill) {
     if (ext == "mp4") {
       EXPECT_EQ(v.pix_fmt, "yuv420p");
     }
-    const json side = read_json(out + ".json");
+    const json side = test::read_json(out + ".json");
     EXPECT_EQ(side["frames"], f.entry.n_frames);
     EXPECT_EQ(side["fps"], 20);
     EXPECT_EQ(test::read_text(png + ".json").find("\"K\""), test::read_text(out + ".json").find("\"K\""));
@@ -288,7 +282,7 @@ TEST(Render, BadInputIsNamedAndTheRenderGoesOnWithoutTheBadPanel) {
   EXPECT_TRUE(test::contains(log, bad + "/" + f.entry.id + ".npy")) << log;
   EXPECT_TRUE(test::contains(log, "(T, 22, 3)")) << log;
   ASSERT_TRUE(fs::exists(out));
-  const json side = read_json(out + ".json");
+  const json side = test::read_json(out + ".json");
   ASSERT_EQ(side["panels"].size(), 2u);
   EXPECT_EQ(side["panels"][0]["method"], "Ground truth");
   EXPECT_EQ(side["panels"][1]["method"], "Shifted");

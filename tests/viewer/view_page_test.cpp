@@ -34,11 +34,6 @@ const fs::path kTestsDir = fs::path(PR_TESTDATA_DIR).parent_path();
 const fs::path kSourceDir = kTestsDir.parent_path();
 constexpr const char* kChromium = "/usr/bin/chromium";
 
-json read_json(const std::string& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 std::vector<float> flat(const eval::Motion& m) {
   std::vector<float> v;
   for (const BodyPose& p : m)
@@ -119,7 +114,7 @@ TEST(ViewPage, HeadlessChromiumShowsWhatTheDataSays) {
                           node_modules.string() + " --artefacts " + art + " --chromium " + kChromium + " >" + report_path +
                           " 2>" + driver_log;
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd << "\n" << test::read_text(driver_log);
-  const json r = read_json(report_path);
+  const json r = test::read_json(report_path);
 
   EXPECT_TRUE(r["console_errors"].empty()) << r["console_errors"].dump(1);
   EXPECT_TRUE(r["page_errors"].empty()) << r["page_errors"].dump(1);
@@ -217,7 +212,7 @@ TEST(ViewPage, MetricsAreEvaluatesOrFromEval) {
             0)
       << test::read_text(d.dir + "/v2.log");
   std::map<std::pair<std::string, std::string>, json> expected;
-  const json metrics = read_json(ev + "/metrics.json");
+  const json metrics = test::read_json(ev + "/metrics.json");
   for (const json& row : metrics["per_sequence"])
     if (row["method"] != "Static") expected[{row["method"].get<std::string>(), row["id"].get<std::string>()}] = row;
   for (const std::string& p : {page, page2}) {
