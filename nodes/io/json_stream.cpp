@@ -75,6 +75,7 @@ int JsonArrayStream::get() {
 }
 
 void JsonArrayStream::truncated(const char* inside) {
+  done_ = true;
   throw DataError(fmt::format("{}:{}", path_, line_), fmt::format("truncated JSON (end of file inside {})", inside));
 }
 
@@ -171,13 +172,28 @@ bool JsonArrayStream::next(std::string& element, std::size_t& line) {
   if (done_) return false;
   skip_ws();
   int c = get();
-  if (c == ',') { skip_ws(); c = get(); }
   if (c == EOF) truncated(("the array '" + key_ + "'").c_str());
   if (c == ']') { done_ = true; return false; }
+  // Between elements only a comma may stand; a damaged file stops here (the caller keeps what it
+  // has read) and the stream stays at its end, so no caller can loop on the same spot.
+  auto syntax_error = [&](const char* what) {
+    done_ = true;
+    throw DataError(fmt::format("{}:{}", path_, line_),
+                    fmt::format("malformed JSON in the array '{}': {}, got '{}'", key_, what, static_cast<char>(c)));
+  };
+  if (elements_ > 0) {
+    if (c != ',') syntax_error("expected ',' or ']' after an element");
+    skip_ws();
+    c = get();
+    if (c == EOF) truncated(("the array '" + key_ + "'").c_str());
+    if (c == ']') { done_ = true; return false; }  // a trailing comma is tolerated
+  }
+  if (c == ',' || c == '}' || c == ':') syntax_error("expected an element");
   pending_ = c;
   line = line_;
   element.clear();
   read_value(&element);
+  ++elements_;
   return true;
 }
 

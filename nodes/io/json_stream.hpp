@@ -20,6 +20,8 @@ class JsonArrayStream {
   JsonArrayStream& operator=(const JsonArrayStream&) = delete;
 
   /// The next element's raw text and the line it starts on; false after the closing bracket.
+  /// Throws DataError on a truncated file or on anything but a comma between elements, and
+  /// returns false from then on.
   bool next(std::string& element, std::size_t& line);
   const std::string& path() const { return path_; }
 
@@ -38,6 +40,7 @@ class JsonArrayStream {
   std::size_t pos_ = 0;
   std::size_t line_ = 1;
   bool done_ = false;
+  std::size_t elements_ = 0;  // handed out so far
   int pending_ = -1;
   std::string prefix_;  // text of the top-level object before the array
 };

@@ -228,5 +228,32 @@ TEST(AdtReader, TruncatedSkeletonKeepsWhatWasRead) {
   EXPECT_NE(errors[0]->where.find("Skeleton_T.json:"), std::string::npos);
 }
 
+// Issue 17's finding: one space inside a frame's joint arrays turned into '}' closed the frame
+// early, and the stream then handed out the same empty element forever. Now the frames before the
+// damage are kept, the error names the file and line, and the reader ends.
+TEST(AdtReader, AStrayBraceInTheSkeletonEndsItWithANamedError) {
+  NEED_DATA();
+  const std::string dir = test::temp_dir("adt_stray_brace");
+  for (const auto& f : std::filesystem::directory_iterator(test::data_dir() + "/aria/adt_test"))
+    if (f.is_regular_file()) std::filesystem::copy(f.path(), dir + "/" + f.path().filename().string());
+  std::string skel = test::read_text(dir + "/Skeleton_T.json");
+  const std::size_t at = skel.find("],\n        [\n          ", skel.size() / 5);  // inside a frame's arrays
+  ASSERT_NE(at, std::string::npos);
+  skel[at + 3] = '}';
+  test::write_text(dir + "/Skeleton_T.json", skel);
+  auto recs = open_adt(path_params(dir));
+  auto in = test::read_all(recs[0]);
+  auto body = test::samples<BodyBatch>(in);
+  EXPECT_GT(body.size(), 0u);
+  EXPECT_LT(body.size(), 20u);
+  auto errors = test::payloads<ErrorReport>(in);
+  ASSERT_GE(errors.size(), 1u);
+  ASSERT_LE(errors.size(), 4u);  // the cut frame's own errors and the stream's: a few, not endless
+  bool named = false;
+  for (const auto& e : errors) named |= e->message.find("malformed JSON in the array 'frames'") != std::string::npos &&
+                                        e->where.find("Skeleton_T.json:") != std::string::npos;
+  EXPECT_TRUE(named);
+}
+
 }  // namespace
 }  // namespace pr

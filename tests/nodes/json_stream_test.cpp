@@ -172,6 +172,32 @@ TEST(JsonArrayStream, TruncatedAnywhereInsideTheArray) {
   }
 }
 
+// Damage between elements (issue 17: a stray '}' once made the stream hand out the same empty
+// element forever): an error naming the file and line, after the elements before it, and the end
+// of the stream after it.
+TEST(JsonArrayStream, DamageBetweenElementsStopsTheStreamWithANamedError) {
+  for (const std::string bad : {"{\"frames\": [{\"t\": 1}, {\"t\": 2}}\n, {\"t\": 3}]}",
+                                "{\"frames\": [{\"t\": 1}, {\"t\": 2} {\"t\": 3}]}",
+                                "{\"frames\": [{\"t\": 1}, {\"t\": 2}, , {\"t\": 3}]}",
+                                "{\"frames\": [{\"t\": 1}, {\"t\": 2}:\"x\", {\"t\": 3}]}",
+                                "{\"frames\": [}, {\"t\": 3}]}"}) {
+    SCOPED_TRACE(bad);
+    const auto path = json_file("damaged.json", bad);
+    JsonArrayStream s(path, "frames");
+    std::string e;
+    std::size_t line = 0, n = 0;
+    const std::string msg = data_error([&] {
+      while (s.next(e, line)) ASSERT_LT(++n, 3u);
+    });
+    EXPECT_TRUE(contains(msg, path + ":")) << msg;
+    EXPECT_TRUE(contains(msg, "malformed JSON in the array 'frames'")) << msg;
+    EXPECT_LE(n, 2u);
+    EXPECT_FALSE(s.next(e, line));  // stays at its end
+  }
+  // A trailing comma is still read as the end.
+  EXPECT_EQ(read_all(json_file("trailing.json", "{\"frames\": [1, 2, ]}"), "frames").size(), 2u);
+}
+
 // A file cut before the array is reached is still an error (whatever its wording).
 TEST(JsonArrayStream, TruncatedBeforeTheArray) {
   const std::string text = "{\"info\": {\"v\": [1, \"]\"]}, \"n\": 5, \"frames\": [1]}";
