@@ -8,18 +8,14 @@
 #include <sstream>
 
 #include "graphs/registry.hpp"
+#include "nodes/algo/fnv1a.hpp"
 #include "nodes/eval/evaluation.hpp"
 #include "nodes/io/csv.hpp"
 
 namespace pr {
 
 int shard_of(const std::string& recording, int shards) {
-  std::uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : recording) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  return static_cast<int>(h % static_cast<std::uint64_t>(shards));
+  return static_cast<int>(fnv1a64(recording) % static_cast<std::uint64_t>(shards));
 }
 
 std::pair<int, int> parse_shard(const std::string& text) {

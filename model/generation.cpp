@@ -7,20 +7,13 @@
 #include <numeric>
 #include <thread>
 
+#include "nodes/algo/fnv1a.hpp"
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/npy.hpp"
 
 namespace fs = std::filesystem;
 
 namespace pr::model {
-
-namespace {
-std::uint64_t fnv1a(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
-}  // namespace
 
 torch::Device torch_device(const std::string& device, int threads) {
   const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -88,7 +81,7 @@ std::vector<GeneratedMotion> generate_motions(TrainingState& state, const std::v
     for (std::size_t k = k0; k < k1; ++k) {
       const auto& m = items[order[k]];
       const auto b = static_cast<std::int64_t>(k - k0);
-      auto gen = at::make_generator<at::CPUGeneratorImpl>(mix_seed(g.seed, fnv1a(m.id)));
+      auto gen = at::make_generator<at::CPUGeneratorImpl>(mix_seed(g.seed, fnv1a64(m.id)));
       z[b].narrow(0, 0, m.features.size(0)).copy_(torch::randn({m.features.size(0), kFeatureDim}, gen));
       lengths.push_back(m.features.size(0));
       captions.push_back(m.caption);

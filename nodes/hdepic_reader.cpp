@@ -17,6 +17,7 @@
 #include "nodes/io/csv.hpp"
 #include "nodes/readers/aria_csv.hpp"
 #include "nodes/readers/batch_source.hpp"
+#include "nodes/readers/paths.hpp"
 
 namespace pr {
 namespace {
@@ -240,10 +241,11 @@ class VideoBuilder {
     rec.info.device_T_gaze = aria::default_device_T_cpf();
     rec_ = &rec;
 
-    bool safe_id = vid_.find('/') == std::string::npos && vid_.find('\\') == std::string::npos &&
-                   vid_ != "." && vid_ != "..";
+    const bool safe_id = plain_file_name(vid_);
     if (!safe_id)
-      error(b_.assoc_path, fmt::format("video id '{}' is not a plain name: no per-video files read", vid_));
+      error(b_.assoc_path, fmt::format("video id '{}' is not a plain file name (a separator, '..', or over 255 bytes): "
+                                       "no per-video files read",
+                                       vid_.size() > 80 ? fmt::format("{}… ({} bytes)", vid_.substr(0, 80), vid_.size()) : vid_));
     if (safe_id) load_time_map();
     const json& video = b_.assoc.at(vid_);
     if (!video.is_object()) {

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fmt/format.h>
+
+#include "nodes/algo/fnv1a.hpp"
 #include "nodes/pipeline.hpp"
 
 namespace pr {
@@ -25,6 +28,9 @@ std::string sequence_id(const std::string& dataset, const std::string& recording
   std::string raw = dataset + "_" + recording + "_" + e.key + "_" + to_string(e.action);
   for (char& c : raw)
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) c = '-';
+  // The id names files (joints/<id>.npy): names from input can be of any length, so a long one
+  // keeps its start and ends in a hash of the whole, well under the file system's 255 bytes.
+  if (raw.size() > kMaxSequenceIdBytes) raw = fmt::format("{}-{:016x}", raw.substr(0, kMaxSequenceIdBytes - 17), fnv1a64(raw));
   return raw;
 }
 

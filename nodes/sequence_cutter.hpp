@@ -31,7 +31,10 @@ namespace pr {
 Vec3 to_y_up(const Vec3& p, char world_up);
 Target to_y_up(const Target& t, char world_up);
 
-/// Sequence ids use only [A-Za-z0-9_.-] (they name files).
+/// Sequence ids name files: they use only [A-Za-z0-9_.-] and are at most kMaxSequenceIdBytes long
+/// (a longer one keeps its first bytes and ends in "-" and the 16 hex digits of the whole id's
+/// FNV-1a hash, so distinct ids stay distinct).
+inline constexpr std::size_t kMaxSequenceIdBytes = 200;
 std::string sequence_id(const std::string& dataset, const std::string& recording, const Event& e);
 std::string prompt_for(Action a);
 

@@ -12,6 +12,14 @@ inline std::string first_existing(const std::filesystem::path& dir, std::initial
   return {};
 }
 
+/// Whether `name`, taken from an input file, can be used as one file name component: not empty,
+/// not "." or "..", no separators or NUL, and short enough for the file system (255 bytes), so
+/// that paths made from it never throw "File name too long".
+inline bool plain_file_name(const std::string& name) {
+  return !name.empty() && name.size() <= 255 && name != "." && name != ".." &&
+         name.find_first_of(std::string("/\\\0", 3)) == std::string::npos;
+}
+
 /// A folder path without a trailing separator ("a/rec/" → "a/rec").
 inline std::filesystem::path folder(const std::filesystem::path& dir) {
   const auto p = dir.lexically_normal();

@@ -406,6 +406,25 @@ TEST(HdepicReader, BadTracksAreReportedAndSkipped) {
   EXPECT_TRUE(any_error_mentions(berrs, "assoc_info.json", "video VB"));
 }
 
+// Issue 17's finding: a megabyte-long video id became part of a file name and std::filesystem's
+// "File name too long" aborted the process. Now it is named, its per-video files are not looked
+// for, and its events still come through.
+TEST(HdepicReader, AVideoIdTooLongForAFileNameIsNamedAndItsEventsStillRead) {
+  std::string root = test::temp_dir("hdepic_long_id");
+  const std::string id = "P01-" + std::string(300000, 'x');
+  write_text(root + "/assoc_info.json", "{\"" + id + R"(": {"a": {"name": "mug", "tracks": [
+      {"track_id": "t", "time_segment": [1, 2], "masks": []}]}}, "VB": {}})");
+  auto recs = open_hdepic(params(root));
+  ASSERT_EQ(recs.size(), 2u);
+  Recording& r = find_rec(recs, id);
+  auto envs = read_all(r);
+  EXPECT_EQ(events_of(envs).size(), 2u);  // the pick and the put
+  auto errs = errors_of(envs);
+  EXPECT_TRUE(any_error_mentions(errs, "assoc_info.json", "not a plain file name"));
+  EXPECT_TRUE(any_error_mentions(errs, "assoc_info.json", "(300004 bytes)"));
+  for (const auto& e : errs) EXPECT_LT(e.message.size(), 1000u);  // the id is not copied whole
+}
+
 TEST(HdepicReader, BadMaskEntryLeavesNoLocation) {
   std::string root = test::temp_dir("hdepic_bad_mask");
   write_text(root + "/assoc_info.json", R"({"VA": {"a": {"name": "mug", "tracks": [

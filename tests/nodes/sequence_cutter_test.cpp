@@ -147,6 +147,15 @@ TEST(SequenceCutter, SequenceIdsAreFileSafe) {
   e.key = "a/b c@1";
   e.action = Action::kPut;
   EXPECT_EQ(sequence_id("hd epic", "P01", e), "hd-epic_P01_a-b-c-1_put");
+  // A name from input of any length (issue 17: a megabyte-long video id) gives an id that can
+  // name a file; two long names that differ only at their end stay different.
+  const std::string long_a = std::string(300000, 'x') + "a", long_b = std::string(300000, 'x') + "b";
+  const std::string a = sequence_id("hdepic", long_a, e), b = sequence_id("hdepic", long_b, e);
+  EXPECT_EQ(a.size(), kMaxSequenceIdBytes);
+  EXPECT_NE(a, b);
+  EXPECT_EQ(a.rfind("hdepic_xxx", 0), 0u);
+  EXPECT_EQ(a, sequence_id("hdepic", long_a, e));  // deterministic
+  EXPECT_EQ(sequence_id("hdepic", std::string(100, 'y'), e).size(), 6 + 1 + 100 + 1 + 7 + 1 + 3);  // short ids unchanged
 }
 
 }  // namespace
