@@ -139,7 +139,9 @@ struct Task {
   Vec3 stand0;
   double yaw0;
   double T0, T1, T2, T3, T4, T5, T6, T7, Tend;
-  double yaw_walk1, yaw_face1, yaw_walk2, yaw_face2;
+  double yaw_walk1, yaw_face1, yaw_walk2, yaw_face2;  // yaw_face: the tables' (the stand offsets)
+  double turn_at = 1e300;  // standing before the walk: the body turns to the walk from here (after the eyes)
+  double face1 = 0, face2 = 0;  // the body's yaw standing at each: turned most of the way to the object
   Pose P0, P1;  // object rest poses before and after
   double carry_yaw_offset;
   double lean1, lean2;
@@ -220,10 +222,27 @@ class Scene {
   void build();
   int task_at(double t) const;
   void pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed) const;
-  Vec3 rest_wrist_world(int side, double t) const;
+  Vec3 rest_wrist_world(int side, double t, double swing) const;
   Vec3 look_point_nominal(const Fixation& f) const;
   double lean_at(int task, double t) const;
   Vec3 carry_base(const Task& k, double t) const;
+  // Walking gait: footsteps planned once from the pelvis path (plan_steps); a foot rests exactly
+  // where it was planted until its next swing.
+  struct FootStep {
+    double t0, t1;         // swing start and landing
+    Vec3 from, to;         // toe (joint 10/11) on the ground
+    double yaw_from, yaw_to;
+  };
+  struct Legs {
+    Vec3 hip[2], knee[2], ankle[2], toe[2];
+    double drop = 0;  // how far the pelvis is lowered so that no leg overstretches
+  };
+  void plan_steps();
+  void nominal_foot(int side, const Vec3& p, double yaw, Vec3& toe, double& fyaw) const;
+  void foot_at(int side, double t, Vec3& toe, double& fyaw, double& lift) const;
+  Legs legs(double t, const Vec3& p, double yaw) const;
+  // Head–trunk coordination: the trunk's turn about the spine (radians, left positive) at t.
+  double twist(double t, const Vec3& p, double yaw) const;
 
   ScenarioOptions opt_;
   std::mt19937_64 rng_;
@@ -236,7 +255,21 @@ class Scene {
   std::vector<Pose> initial_;
   Vec3 start_stand_;
   double start_yaw_ = 0;
+  std::vector<FootStep> steps_[2];  // per foot (0 left, 1 right), in time order
+  Vec3 foot0_[2];
+  double foot_yaw0_[2] = {0, 0};
 };
+
+// Leg geometry (body frame): thigh hip→knee and shin knee→ankle lengths of kRest; the toe (foot
+// joint) relative to the ankle.
+constexpr double kThigh = 0.3801, kShin = 0.4211;
+constexpr double kLegMax = 0.985 * (kThigh + kShin);  // a leg never straightens further
+constexpr double kSwingS = 0.36, kSupportS = 0.04, kStepLeadS = 0.22;  // swing, double support, landing lead
+// The trunk follows the head for large gaze shifts: it covers kTrunkShare of a shift beyond
+// ~30° (none below ~17°), over a lag of kTrunkLag0..kTrunkLag1 s after the fixation begins (the
+// head takes 0.25 s).
+constexpr double kTrunkShare = 0.6, kTrunkFrom = 0.30, kTrunkFull = 0.70, kTrunkLag0 = 0.10, kTrunkLag1 = 0.60;
+constexpr double kStepPosM = 0.10, kStepYaw = 0.30;  // a foot steps when it is this far from where it belongs
 
 void Scene::build() {
   const int n_obj = std::max(1, opt_.objects);
@@ -326,6 +359,8 @@ void Scene::build() {
     k.T2 = k.T1 + std::max(0.8, d1 / 1.0);
     k.yaw_walk1 = d1 > 0.05 ? yaw_of(s1 - stand) : yaw;
     k.yaw_face1 = a.face_yaw;
+    // People face what they reach for: 85 % of the way from the table's normal to the object.
+    k.face1 = a.face_yaw + 0.85 * wrap(yaw_of(pose_now[k.object].t - s1) - a.face_yaw);
     k.T3 = k.T2 + 0.7;   // reach
     k.T4 = k.T3 + 0.3;   // hold, then the object starts to move
     if (opt_.regrasp_fraction > 0 && uniform(0, 1) < opt_.regrasp_fraction) {
@@ -340,8 +375,9 @@ void Scene::build() {
     k.T5 = k.T4 + 0.8;   // lift, then walk
     const double d2 = (s2 - s1).norm();
     k.T6 = k.T5 + std::max(0.8, d2 / 1.0);
-    k.yaw_walk2 = d2 > 0.05 ? yaw_of(s2 - s1) : a.face_yaw;
+    k.yaw_walk2 = d2 > 0.05 ? yaw_of(s2 - s1) : k.face1;
     k.yaw_face2 = b.face_yaw;
+    k.face2 = b.face_yaw + 0.85 * wrap(yaw_of(b.p - s2) - b.face_yaw);
     k.T7 = k.T6 + 0.7;   // lower; the object stops at T7
     if (k.hover) {
       // Decelerate to a stop 6 cm above the place, stay a moment, set it down in 0.3 s.
@@ -359,7 +395,7 @@ void Scene::build() {
     k.P0 = pose_now[k.object];
     const double final_yaw = uniform(-kPi, kPi);
     k.P1 = object_world(objects_[k.object], b.p, final_yaw);
-    k.carry_yaw_offset = wrap(std::atan2(2 * (k.P0.q.w() * k.P0.q.y()), 1 - 2 * k.P0.q.y() * k.P0.q.y()) - k.yaw_face1);
+    k.carry_yaw_offset = wrap(std::atan2(2 * (k.P0.q.w() * k.P0.q.y()), 1 - 2 * k.P0.q.y() * k.P0.q.y()) - k.face1);
     k.lean1 = k.lean2 = 0;  // filled below
     tasks_.push_back(k);
     const int ti = static_cast<int>(tasks_.size()) - 1;
@@ -370,7 +406,7 @@ void Scene::build() {
     pose_now[k.object] = k.P1;
     last_object = k.object;
     stand = s2;
-    yaw = k.yaw_face2;
+    yaw = k.face2;
     walked += d1 + d2;
     t = k.Tend;
   }
@@ -379,7 +415,7 @@ void Scene::build() {
     auto lean_for = [&](const Vec3& stand_pt, double face, const Vec3& grasp) {
       const Vec3 shoulder_rest = kRest[k.side == 0 ? 16 : 17];
       const Vec3 spine1 = kRest[3];
-      auto shoulder_at = [&](double lean) {
+      auto shoulder_at = [&](double lean) -> Vec3 {  // a Vec3: an Eigen expression would refer to `local` after it is gone
         Vec3 local = spine1 + rot_x(lean) * (shoulder_rest - spine1);
         return Vec3(stand_pt.x(), 0, stand_pt.z()) + rot_y(face) * local;
       };
@@ -394,8 +430,8 @@ void Scene::build() {
     const ObjectSpec& o = objects_[k.object];
     const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
     const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
-    k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.yaw_face1, k.P0.t + grip_offset(o));
-    k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.yaw_face2, k.P1.t + grip_offset(o));
+    k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.face1, k.P0.t + grip_offset(o));
+    k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.face2, k.P1.t + grip_offset(o));
   }
 
   // Events and the gaze plan.
@@ -443,6 +479,9 @@ void Scene::build() {
       if (tp > latest) tp = std::max(earliest, latest);
       if (tp >= te - 0.2) e.gaze_case = "unprimed";  // no room to look
       e.t_prime_planned = kBase + s_to_ns(tp);
+      // Looking at the next object while standing: the body turns toward it (to the walk's
+      // heading) just after the eyes and head, when there is time before the walk.
+      if (which == 0 && e.gaze_case != "unprimed" && tp + 0.1 < k.T1 - 0.4) k.turn_at = tp + 0.1;
       const int ei = static_cast<int>(events_.size());
       // Distractors (ceiling points) until the fixation; the event's own fixation; then ceiling.
       auto add_ceiling = [&](double from, double to) {
@@ -505,6 +544,141 @@ void Scene::build() {
     std::stable_sort(fix_.begin(), fix_.end(), by_start);
     events_[put].t_glance = kBase + s_to_ns(t0);
   }
+  plan_steps();
+}
+
+// Where a foot belongs under a pelvis at p facing yaw: its rest place (toe on the ground).
+void Scene::nominal_foot(int side, const Vec3& p, double yaw, Vec3& toe, double& fyaw) const {
+  const Vec3 r = kRest[side == 0 ? 10 : 11];
+  toe = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * Vec3(r.x(), 0, r.z());
+  toe.y() = r.y();
+  fyaw = yaw;
+}
+
+// Footsteps from the pelvis path, sampled at 100 Hz: when a foot is too far (or turned too far)
+// from where it would belong at the end of a swing started now, it swings there — to where the
+// pelvis will be kStepLeadS after the landing, so the body passes over it. One foot at a time,
+// the one that is further off; a short double support between swings. Turning on the spot is the
+// same rule with the yaw. Memory: the steps only.
+void Scene::plan_steps() {
+  Vec3 p;
+  double yaw, walked, speed;
+  pelvis(0, p, yaw, walked, speed);
+  Vec3 cur[2];
+  double cur_yaw[2];
+  for (int s = 0; s < 2; ++s) {
+    nominal_foot(s, p, yaw, foot0_[s], foot_yaw0_[s]);
+    cur[s] = foot0_[s];
+    cur_yaw[s] = foot_yaw0_[s];
+    steps_[s].clear();
+  }
+  const double end = opt_.duration_s;
+  int last = 1;
+  const auto n = static_cast<std::int64_t>(std::ceil(end * 100));
+  double free_at = 0;
+  for (std::int64_t i = 0; i <= n; ++i) {
+    const double tau = i * 0.01;
+    if (tau < free_at) continue;
+    pelvis(std::min(end, tau + kSwingS + kStepLeadS), p, yaw, walked, speed);
+    double score[2];
+    Vec3 want[2];
+    double want_yaw[2];
+    for (int s = 0; s < 2; ++s) {
+      nominal_foot(s, p, yaw, want[s], want_yaw[s]);
+      const Vec3 d = want[s] - cur[s];
+      score[s] = std::max(std::hypot(d.x(), d.z()) / kStepPosM, std::abs(wrap(want_yaw[s] - cur_yaw[s])) / kStepYaw);
+    }
+    if (std::max(score[0], score[1]) < 1) continue;
+    int s = score[0] > score[1] ? 0 : 1;
+    if (std::abs(score[0] - score[1]) < 0.25 && s == last) s = 1 - s;  // alternate when alike
+    steps_[s].push_back({tau, tau + kSwingS, cur[s], want[s], cur_yaw[s], want_yaw[s]});
+    cur[s] = want[s];
+    cur_yaw[s] = want_yaw[s];
+    last = s;
+    free_at = tau + kSwingS + kSupportS;
+  }
+}
+
+// The toe of one foot at t, its yaw, and how high the swing lifts it (0 while planted). The
+// horizontal move starts after the lift-off and ends before the touch-down, so the foot leaves
+// and meets the ground vertically.
+void Scene::foot_at(int side, double t, Vec3& toe, double& fyaw, double& lift) const {
+  const auto& st = steps_[side];
+  auto it = std::upper_bound(st.begin(), st.end(), t, [](double v, const FootStep& f) { return v < f.t0; });
+  lift = 0;
+  if (it == st.begin()) {
+    toe = foot0_[side];
+    fyaw = foot_yaw0_[side];
+    return;
+  }
+  const FootStep& f = *(it - 1);
+  if (t >= f.t1) {
+    toe = f.to;
+    fyaw = f.yaw_to;
+    return;
+  }
+  const double u = (t - f.t0) / (f.t1 - f.t0);
+  const double h = smoothstep((u - 0.1) / 0.8);
+  toe = f.from + (f.to - f.from) * h;
+  fyaw = f.yaw_from + wrap(f.yaw_to - f.yaw_from) * h;
+  const Vec3 d = f.to - f.from;
+  const double len = std::hypot(d.x(), d.z());
+  lift = (0.08 + 0.06 * std::min(1.0, len / 0.6)) * std::sin(kPi * u);
+}
+
+// Both legs at t under a pelvis at p (ground point) facing yaw: the toes from the step plan, the
+// heel of a foot behind the hip rising (the foot pivots on its toe) before the pelvis lowers,
+// knees by two-bone IK bending forward.
+Scene::Legs Scene::legs(double t, const Vec3& p, double yaw) const {
+  Legs g;
+  const Eigen::Matrix3d r = rot_y(yaw);
+  const Vec3 base(p.x(), 0, p.z());
+  double need = 0;
+  for (int s = 0; s < 2; ++s) {
+    const int hip = s == 0 ? 1 : 2, ankle = s == 0 ? 7 : 8, foot = s == 0 ? 10 : 11;
+    double fyaw, lift;
+    foot_at(s, t, g.toe[s], fyaw, lift);
+    g.toe[s].y() += lift;
+    g.hip[s] = base + r * kRest[hip];
+    const Eigen::Matrix3d rf = rot_y(fyaw);
+    const Vec3 heel = kRest[ankle] - kRest[foot];  // toe → ankle, foot frame
+    auto ankle_at = [&](double phi) -> Vec3 { return g.toe[s] + rf * (rot_x(phi) * heel); };
+    // The heel may rise the more the foot trails (up to 0.7 rad once the toe is 15 cm behind the
+    // hip), as little as keeps the leg from overstretching: continuous in t.
+    const double behind = -(g.toe[s] - g.hip[s]).dot(rf * Vec3::UnitZ());
+    const double cap = 0.7 * smoothstep(behind / 0.15);
+    double phi = 0;
+    if (cap > 0 && (g.hip[s] - ankle_at(0)).norm() > kLegMax) {
+      double lo = 0, hi = cap;
+      if ((g.hip[s] - ankle_at(hi)).norm() > kLegMax) lo = hi;
+      else
+        for (int it = 0; it < 30; ++it) {
+          const double mid = 0.5 * (lo + hi);
+          ((g.hip[s] - ankle_at(mid)).norm() > kLegMax ? lo : hi) = mid;
+        }
+      phi = hi;
+    }
+    g.ankle[s] = ankle_at(phi);
+    const Vec3 d = g.hip[s] - g.ankle[s];
+    const double hxz = std::hypot(d.x(), d.z());
+    const double v = hxz < kLegMax ? std::sqrt(kLegMax * kLegMax - hxz * hxz) : 0.0;
+    need = std::max(need, d.y() - v);
+  }
+  g.drop = std::max(0.0, need);
+  for (int s = 0; s < 2; ++s) {
+    g.hip[s].y() -= g.drop;
+    Vec3 d = g.ankle[s] - g.hip[s];
+    double dist = std::max(1e-9, d.norm());
+    const double reach = std::min(dist, kThigh + kShin - 1e-6);
+    const Vec3 dir = d / dist;
+    const double a = (kThigh * kThigh - kShin * kShin + reach * reach) / (2 * reach);
+    const double h = std::sqrt(std::max(0.0, kThigh * kThigh - a * a));
+    Vec3 pole = r * Vec3::UnitZ();
+    pole -= pole.dot(dir) * dir;
+    if (pole.norm() < 1e-9) pole = r * Vec3::UnitZ();
+    g.knee[s] = g.hip[s] + a * dir + h * pole.normalized();
+  }
+  return g;
 }
 
 int Scene::task_at(double t) const {
@@ -527,7 +701,7 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
     const Task& k = tasks_[-2 - ti];
     const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
     p = spots_[k.to_spot].stand + side_b;
-    yaw = k.yaw_face2;
+    yaw = k.face2;
     const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
     walked = k.dist_before + (spots_[k.from_spot].stand + side_a - k.stand0).norm() + (p - (spots_[k.from_spot].stand + side_a)).norm();
     return;
@@ -542,27 +716,36 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
     p = a + (b - a) * s;
     walked = base + (b - a).norm() * s;
     speed = (b - a).norm() * 6 * u * (1 - u) / (tb - ta);
-    const double blend = std::min(0.4, 0.5 * (tb - ta));
-    if (t < ta + blend) yaw = y0 + wrap(yw - y0) * smoothstep((t - ta) / blend);
-    else if (t > tb - blend) yaw = yw + wrap(yf - yw) * smoothstep((t - (tb - blend)) / blend);
+    // Turns at up to ~3 rad/s on average (the feet step round), within the walk's halves.
+    const double b_in = std::min(0.5 * (tb - ta), std::max(0.4, std::abs(wrap(yw - y0)) / 3.0));
+    const double b_out = std::min(0.5 * (tb - ta), std::max(0.4, std::abs(wrap(yf - yw)) / 3.0));
+    if (t < ta + b_in) yaw = y0 + wrap(yw - y0) * smoothstep((t - ta) / b_in);
+    else if (t > tb - b_out) yaw = yw + wrap(yf - yw) * smoothstep((t - (tb - b_out)) / b_out);
     else yaw = yw;
   };
   const double d1 = (s1 - k.stand0).norm();
+  const bool turned = k.turn_at < k.T1;  // then the heading is reached by T1
   if (t < k.T1) {
     p = k.stand0;
     yaw = k.yaw0;
     walked = k.dist_before;
+    if (t >= k.turn_at) {
+      const double d = wrap(k.yaw_walk1 - k.yaw0);
+      const double dur = std::min(std::max(0.5, std::abs(d) / 2.5), k.T1 - k.turn_at);
+      yaw = k.yaw0 + d * smoothstep((t - k.turn_at) / dur);
+    }
   } else if (t < k.T2) {
-    walk(k.stand0, s1, k.T1, k.T2, k.yaw0, k.yaw_walk1, k.yaw_face1, k.dist_before);
+    walk(k.stand0, s1, k.T1, k.T2, turned ? k.yaw0 + wrap(k.yaw_walk1 - k.yaw0) : k.yaw0, k.yaw_walk1, k.face1,
+         k.dist_before);
   } else if (t < k.T5) {
     p = s1;
-    yaw = k.yaw_face1;
+    yaw = k.face1;
     walked = k.dist_before + d1;
   } else if (t < k.T6) {
-    walk(s1, s2, k.T5, k.T6, k.yaw_face1, k.yaw_walk2, k.yaw_face2, k.dist_before + d1);
+    walk(s1, s2, k.T5, k.T6, k.face1, k.yaw_walk2, k.face2, k.dist_before + d1);
   } else {
     p = s2;
-    yaw = k.yaw_face2;
+    yaw = k.face2;
     walked = k.dist_before + d1 + (s2 - s1).norm();
   }
 }
@@ -586,7 +769,7 @@ Vec3 Scene::carry_base(const Task& k, double t) const {
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
   const Vec3 local((k.side == 0 ? 0.17 : -0.17), 0.95, 0.30);
-  return Vec3(p.x(), 0, p.z()) + rot_y(yaw) * local;
+  return Vec3(p.x(), 0, p.z()) + rot_y(yaw + twist(t, p, yaw)) * local;  // in front of the trunk
 }
 
 Pose Scene::object_pose(int idx, double t, bool* moving) const {
@@ -632,56 +815,105 @@ Pose Scene::object_pose(int idx, double t, bool* moving) const {
   return rest;
 }
 
-Vec3 Scene::rest_wrist_world(int side, double t) const {
+// A hanging hand, swung forward by `swing` metres (the arms swing against the legs).
+Vec3 Scene::rest_wrist_world(int side, double t, double swing) const {
   Vec3 p;
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
-  const double phase = 2 * kPi * walked / 1.3;
-  const double amp = std::min(1.0, speed / 1.0);
   Vec3 local = kRest[side == 0 ? 20 : 21];
-  local.z() += (side == 0 ? -0.12 : 0.12) * std::sin(phase) * amp;
+  local.z() += swing;
   return Vec3(p.x(), 0, p.z()) + rot_y(yaw) * local;
+}
+
+// How much of a gaze offset (target yaw − pelvis yaw) the trunk takes.
+// Continuous in off through ±π: a point straight behind turns the trunk neither way.
+double trunk_share(double off) {
+  const double a = std::abs(off);
+  return std::clamp(off, -1.6, 1.6) * kTrunkShare * smoothstep((a - kTrunkFrom) / (kTrunkFull - kTrunkFrom)) *
+         smoothstep((kPi - a) / 0.8);
+}
+
+// The trunk turn: each fixation's share, weighted by a smooth lagging kernel over the fixations
+// (the weight of fixation f is C(t − t0_f) − C(t − t0_{f+1}), C a smoothstep from kTrunkLag0 to
+// kTrunkLag1), so it is smooth in t and settles after the head. None while a hand holds or
+// places an object at a table (the shoulder stays where the reach needs it).
+double Scene::twist(double t, const Vec3& p, double yaw) const {
+  if (fix_.empty()) return 0;
+  const Vec3 eye_level(p.x(), 1.66, p.z());
+  auto C = [](double x) { return smoothstep((x - kTrunkLag0) / (kTrunkLag1 - kTrunkLag0)); };
+  auto by_t0 = [](double v, const Fixation& f) { return v < f.t0; };
+  auto first = std::upper_bound(fix_.begin(), fix_.end(), t - kTrunkLag1, by_t0);
+  if (first != fix_.begin()) --first;
+  auto last = std::upper_bound(fix_.begin(), fix_.end(), t - kTrunkLag0, by_t0);
+  double tw = 0;
+  for (auto f = first; f != last; ++f) {
+    const double in = f == fix_.begin() ? 1.0 : C(t - f->t0);
+    const double out = f + 1 == fix_.end() ? 0.0 : C(t - (f + 1)->t0);
+    const double w = in - out;
+    if (w <= 0) continue;
+    const Vec3 d = look_point_nominal(*f) - eye_level;
+    tw += w * trunk_share(wrap(yaw_of(d) - yaw));
+  }
+  if (first == last) {  // before every kernel's reach: the first fixation
+    const Vec3 d = look_point_nominal(fix_.front()) - eye_level;
+    tw = trunk_share(wrap(yaw_of(d) - yaw));
+  }
+  const int ti = task_at(t);
+  if (ti >= 0) {
+    const Task& k = tasks_[ti];
+    auto bump = [&](double a, double b, double c, double d) {
+      if (t < a || t >= d) return 0.0;
+      if (t < b) return smoothstep((t - a) / (b - a));
+      if (t < c) return 1.0;
+      return 1 - smoothstep((t - c) / (d - c));
+    };
+    const double held = std::max(bump(k.T2 - 0.1, k.T3 - 0.2, k.T5 - 0.3, k.T5 + 0.2),
+                                 bump(k.T6, k.T7 - 0.2, k.release_at, k.Tend));
+    tw *= 1 - held;
+  }
+  return tw;
 }
 
 BodyPose Scene::body(double t) const {
   Vec3 p;
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
-  const double phase = 2 * kPi * walked / 1.3;
-  const double amp = std::min(1.0, speed / 1.0);
   BodyPose local;
   for (int j = 0; j < kBodyJoints; ++j) local[j] = kRest[j];
-  // Legs: thigh swing about the hip, knee bend; the pelvis bobs a little.
-  for (int side = 0; side < 2; ++side) {
-    const int hip = side == 0 ? 1 : 2, knee = side == 0 ? 4 : 5, ankle = side == 0 ? 7 : 8, foot = side == 0 ? 10 : 11;
-    const double swing = 0.35 * std::sin(phase + (side == 0 ? 0 : kPi)) * amp;
-    const double bend = 0.6 * std::max(0.0, std::sin(phase + (side == 0 ? 0 : kPi) + 1.2)) * amp;
-    const Vec3 k = local[hip] + rot_x(-swing) * Vec3(0, -0.38, 0);
-    const Vec3 a = k + rot_x(-(swing - bend)) * Vec3(0, -0.42, 0);
-    local[knee] = k;
-    local[ankle] = Vec3(a.x(), std::max(a.y(), 0.08), a.z());
-    local[foot] = local[ankle] + Vec3(side == 0 ? 0.01 : -0.01, -0.06, 0.12);
-  }
-  const double bob = 0.015 * std::cos(2 * phase) * amp;
-  for (int j : {0, 1, 2, 3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21}) local[j].y() += bob;
+  // Legs from the step plan (set in the world below); the pelvis lowers where a leg would overstretch.
+  const Legs lg = legs(t, p, yaw);
+  for (int j = 0; j < kBodyJoints; ++j) local[j].y() -= lg.drop;
   // Upper body leans forward about spine1 when reaching low.
+  // The trunk turns toward large gaze shifts, after the head.
   const int ti = task_at(t);
   const double lean = lean_at(ti, t);
-  if (lean > 0)
+  const double tw = twist(t, p, yaw);
+  const Eigen::Matrix3d upper = rot_y(tw) * rot_x(lean);
+  const bool bent = lean > 0 || tw != 0;
+  if (bent)
     for (int j : {6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21})
-      local[j] = local[3] + rot_x(lean) * (local[j] - local[3]);
+      local[j] = local[3] + upper * (local[j] - local[3]);
   // Head turns toward where the eyes look (the CPF pose carries the same rotation).
   BodyPose w;
   const Eigen::Matrix3d r = rot_y(yaw);
   const Vec3 base(p.x(), 0, p.z());
   for (int j = 0; j < kBodyJoints; ++j) w[j] = base + r * local[j];
+  for (int s = 0; s < 2; ++s) {
+    w[s == 0 ? 1 : 2] = lg.hip[s];
+    w[s == 0 ? 4 : 5] = lg.knee[s];
+    w[s == 0 ? 7 : 8] = lg.ankle[s];
+    w[s == 0 ? 10 : 11] = lg.toe[s];
+  }
   const Pose head = cpf(t);
   w[15] = w[12] + head.q * Vec3(0, 0.10, 0.03);
   // Arms: the reaching hand follows the plan; the other hangs and swings.
   for (int side = 0; side < 2; ++side) {
     const int sh = side == 0 ? 16 : 17, el = side == 0 ? 18 : 19, wr = side == 0 ? 20 : 21;
-    Vec3 wrist = rest_wrist_world(side, t);
-    if (lean > 0) wrist = base + r * (local[3] + rot_x(lean) * (r.transpose() * (wrist - base) - local[3]));
+    // Each arm swings with the opposite leg: forward by an eighth of how far that foot leads.
+    const double lead = (lg.toe[1 - side] - lg.toe[side]).dot(r * Vec3::UnitZ());
+    Vec3 wrist = rest_wrist_world(side, t, std::clamp(0.125 * lead, -0.12, 0.12));
+    wrist.y() -= lg.drop;
+    if (bent) wrist = base + r * (local[3] + upper * (r.transpose() * (wrist - base) - local[3]));
     if (ti >= 0 && tasks_[ti].side == side) {
       const Task& k = tasks_[ti];
       const ObjectSpec& o = objects_[k.object];
@@ -734,17 +966,27 @@ const Fixation& Scene::previous_fixation(double t) const {
 Vec3 Scene::look_point_nominal(const Fixation& f) const { return f.point; }
 
 Pose Scene::cpf(double t) const {
-  // Head angles toward the current fixation, blended from the previous one over 0.25 s.
+  // Head angles toward the current fixation, blended from the previous one over 0.25 s. The neck
+  // pivot is the body's neck (the trunk's turn and lean and the pelvis's drop, as in body()); the
+  // CPF sits above and in front of it. The head takes 85 % of the yaw (the trunk's share
+  // included) and the pitch but kEyesBelow: the eyes look that much below the head.
+  constexpr double kEyesBelow = 0.12;
   Vec3 p;
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
-  const Vec3 eye_level(p.x(), 1.66, p.z());
+  const int ti = task_at(t);
+  const double lean = lean_at(ti, t);
+  const double drop = legs(t, p, yaw).drop;
+  const Eigen::Matrix3d upper = rot_y(twist(t, p, yaw)) * rot_x(lean);
+  const Vec3 spine = kRest[3] - Vec3(0, drop, 0);
+  const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (spine + upper * (kRest[12] - kRest[3]));
+  const Vec3 eye = neck + Vec3(0, 0.14, 0) + rot_y(yaw) * Vec3(0, 0, 0.10);
   auto head_angles = [&](const Fixation& f, double& hy, double& hp) {
-    const Vec3 d = look_point_nominal(f) - eye_level;
+    const Vec3 d = look_point_nominal(f) - eye;
     const double ty = yaw_of(d);
     const double tp = std::atan2(-d.y(), std::hypot(d.x(), d.z()));  // down positive
     hy = yaw + std::clamp(wrap(ty - yaw), -1.6, 1.6) * 0.85;
-    hp = std::clamp(tp * 0.7, -0.6, 0.9);
+    hp = std::clamp(tp - kEyesBelow, -0.5, 1.2);
   };
   auto it = std::upper_bound(fix_.begin(), fix_.end(), t, [](double v, const Fixation& f) { return v < f.t0; });
   const Fixation& cur = it == fix_.begin() ? fix_.front() : *(it - 1);
@@ -761,11 +1003,7 @@ Pose Scene::cpf(double t) const {
       hp = pp + (hp - pp) * s;
     }
   }
-  const int ti = task_at(t);
-  const double lean = lean_at(ti, t);
-  const Eigen::Matrix3d r = rot_y(hy) * rot_x(hp + lean);
-  // Neck pivot at the body's neck; the CPF sits above and in front of it.
-  const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (kRest[3] + rot_x(lean) * (kRest[12] - kRest[3]));
+  const Eigen::Matrix3d r = rot_y(hy) * rot_x(hp);
   return {neck + r * Vec3(0, 0.14, 0.10), Quat(r).normalized()};
 }
 

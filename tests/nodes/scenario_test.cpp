@@ -376,8 +376,9 @@ TEST(Scenario, ABvhLayoutIsTheBodyAndCuratesByReaches) {
   const auto a = test::samples<BodyBatch>(test::read_all(adt_recs.at(0)));
   ASSERT_EQ(b.size(), 1200u);
   ASSERT_EQ(a.size(), 1199u);
-  // BVH keeps one length per bone; the generator's thighs stretch with the walking bob (±1.5 cm:
-  // the pelvis bobs, the knees do not), so the legs come back within 2 cm, the rest within 5 mm.
+  // BVH keeps one length per bone, and so does the generator's body. What remains is the linear
+  // interpolation between ADT frames of fast joints (a swinging foot moves at up to ~6 m/s, the
+  // pelvis's drop in the stride has kinks): the legs come back within 3 cm, the rest within 1 cm.
   double legs = 0, rest = 0;
   for (std::size_t k = 1; k < a.size(); ++k) {
     const double w = 1 - 4.3e-3 * 30;  // BVH frame k lies this far from ADT frame k − 1 toward k
@@ -387,8 +388,8 @@ TEST(Scenario, ABvhLayoutIsTheBodyAndCuratesByReaches) {
       worst = std::max(worst, e);
     }
   }
-  EXPECT_LT(legs, 0.02);
-  EXPECT_LT(rest, 0.005);
+  EXPECT_LT(legs, 0.03);
+  EXPECT_LT(rest, 0.01);
 
   // Curated as mocap: the reach detector finds one reach per pick and per put (the wrist coming to
   // rest at the object: ~0.3 s before a lift, just after a set-down). The head-forward gaze proxy
