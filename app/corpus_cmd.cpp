@@ -75,11 +75,9 @@ int run_corpus(const CorpusOptions& o) {
   if (o.mocap && mocap.empty()) spdlog::warn("corpus: no mocap under {} — generated recordings only", o.data);
 
   std::vector<std::string> made;  // recording folders, in K order
-  json recs = json::array();
   auto generate = [&](int count) {
     const int first = static_cast<int>(made.size());
     made.resize(first + count);
-    std::vector<json> docs(count);
     tbb::task_arena arena(jobs);
     arena.execute([&] {
       tbb::parallel_for(0, count, [&](int i) {
@@ -91,10 +89,8 @@ int run_corpus(const CorpusOptions& o) {
         s.objects = o.objects;
         if (!fs::exists(s.out_dir + "/ground_truth.json")) sim::write_scenario(s);  // a rerun keeps what is there
         made[k] = s.out_dir;
-        docs[i] = {{"name", fs::path(s.out_dir).filename().string()}, {"seed", s.seed}};
       });
     });
-    for (auto& d : docs) recs.push_back(std::move(d));
   };
   auto curate = [&] {
     CurateOptions c;
@@ -127,6 +123,9 @@ int run_corpus(const CorpusOptions& o) {
     spdlog::info("corpus: {} recordings → {} sequences", made.size(), have.total());
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  json recs = json::array();
+  for (int k = 0; k < static_cast<int>(made.size()); ++k)
+    recs.push_back({{"name", fs::path(made[k]).filename().string()}, {"seed", recording_seed(o.seed, k)}});
   const json doc = {{"seed", o.seed},
                     {"minutes", o.minutes},
                     {"objects", o.objects},

@@ -1,6 +1,7 @@
 // The main job's model stage: pretrain on text-motion data, fine-tune on the curated P&R
 // sequences, generate the test split with every method of the paper's table, and evaluate them.
 // Training and generation run in primereach-model (libtorch), started as child processes.
+#include <algorithm>
 #include <filesystem>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -106,7 +107,7 @@ int run_model_stage(const ModelStageOptions& o) {
   }
   // 3. Generation of the test split, one folder per method.
   const std::vector<GeneratedMethod> methods = generated_methods(o.out, o.released);
-  if (methods.size() == generated_methods(o.out).size())
+  if (std::none_of(methods.begin(), methods.end(), [](const GeneratedMethod& m) { return m.slug.rfind("released-", 0) == 0; }))
     spdlog::info("demo: no released models in {} (scripts/train-release.sh makes them)", o.released);
   for (const GeneratedMethod& m : methods) {
     std::vector<std::string> a{"generate", "--checkpoint", m.checkpoint, "--dataset", o.eval_dataset, "--out",

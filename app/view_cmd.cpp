@@ -7,7 +7,6 @@
 #include <spdlog/spdlog.h>
 
 #include "app/cli.hpp"
-#include "nodes/io/csv.hpp"  // DataError
 #include "viewer/view_page.hpp"
 
 namespace pr::cli {
