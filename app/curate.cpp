@@ -80,7 +80,7 @@ void add_curate(CLI::App& app, int& rc) {
       opt.threads = *threads;
       opt.sequential = *sequential;
       opt.progress_interval_s = 2.0;
-      rc = run_spec(g, opt);
+      rc = run_spec(g, opt, true);
     } catch (const ConfigError& e) {
       spdlog::error("{}", e.what());
       rc = kUsage;

@@ -14,7 +14,7 @@
 
 namespace pr::cli {
 
-int report_run(const RunStats& s) {
+int report_run(const RunStats& s, bool errors_fail) {
   if (!s.profile.empty()) {
     std::vector<std::pair<double, std::string>> rows;
     for (const auto& [k, v] : s.profile) rows.push_back({v, k});
@@ -28,7 +28,13 @@ int report_run(const RunStats& s) {
   spdlog::info("run: {} recordings in {:.2f} s; read:{}", s.recordings, s.seconds, read);
   spdlog::info("run: {} sequences, {} discarded events, {} errors{}", s.sequences, s.discarded, s.errors,
                s.fatal_errors ? fmt::format(" ({} fatal)", s.fatal_errors) : "");
-  return s.fatal_errors ? kSoftware : kOk;
+  if (s.fatal_errors) return kSoftware;
+  if (errors_fail && s.errors) {
+    spdlog::error("run: exit {}: {} input error(s), each named above; everything else was written", kDataErr,
+                  s.errors);
+    return kDataErr;
+  }
+  return kOk;
 }
 
 bool graph_needs_model(const std::string& line) {
@@ -58,9 +64,9 @@ void print_graph(const GraphSpec& spec, const std::string& how) {
   else throw ConfigError(fmt::format("--print-graph={}: give line (the default) or dot", how));
 }
 
-int run_spec(const GraphSpec& spec, const RunOptions& opt) {
+int run_spec(const GraphSpec& spec, const RunOptions& opt, bool errors_fail) {
   try {
-    return report_run(run_graph(spec, opt));
+    return report_run(run_graph(spec, opt), errors_fail);
   } catch (const ConfigError& e) {
     spdlog::error("{}", e.what());
     return kUsage;
@@ -103,7 +109,7 @@ void add_run(CLI::App& app, int& rc) {
       opt.threads = *threads;
       opt.sequential = *sequential;
       opt.progress_interval_s = 2.0;
-      rc = run_spec(spec, opt);
+      rc = run_spec(spec, opt, true);
     } catch (const ConfigError& e) {
       spdlog::error("{}", e.what());
       rc = kUsage;

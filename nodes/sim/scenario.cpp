@@ -145,6 +145,7 @@ struct Task {
   Pose P0, P1;  // object rest poses before and after
   double carry_yaw_offset;
   double lean1, lean2;
+  double crouch1 = 0, crouch2 = 0;  // how far the pelvis lowers (knees bend) at each, beyond the lean
   double dist_before;  // distance walked before this task (walk phase)
   TimeNs te_pick = 0, te_put = 0;
   // Situations (ScenarioOptions): a hover stop at Th, held until Th_end, before the 0.3 s set-down;
@@ -186,7 +187,9 @@ Target world_box(const ObjectSpec& o, const Pose& pose) {
 Vec3 grip_offset(const ObjectSpec& o) { return Vec3(0, 0.5 * o.hi.y() + 0.04, 0); }
 
 // Body-frame rest pose (x left, y up, z forward), 22 SMPL joints.
-const Vec3 kRest[kBodyJoints] = {
+// Body-frame rest pose of a 1.75 m person; each recording's person is this scaled to its height.
+constexpr double kRestHeightM = 1.75;
+const Vec3 kRest175[kBodyJoints] = {
     {0, 0.93, 0},          {0.09, 0.88, 0},       {-0.09, 0.88, 0},      {0, 1.05, -0.01},   {0.09, 0.50, 0.01},
     {-0.09, 0.50, 0.01},   {0, 1.19, -0.015},     {0.09, 0.08, -0.02},   {-0.09, 0.08, -0.02}, {0, 1.33, -0.02},
     {0.10, 0.02, 0.12},    {-0.10, 0.02, 0.12},   {0, 1.50, -0.01},      {0.07, 1.43, -0.01}, {-0.07, 1.43, -0.01},
@@ -225,6 +228,8 @@ class Scene {
   Vec3 rest_wrist_world(int side, double t, double swing) const;
   Vec3 look_point_nominal(const Fixation& f) const;
   double lean_at(int task, double t) const;
+  double crouch_at(int task, double t) const;
+  double reach_blend(int task, double t, double at1, double at2) const;
   Vec3 carry_base(const Task& k, double t) const;
   // Walking gait: footsteps planned once from the pelvis path (plan_steps); a foot rests exactly
   // where it was planted until its next swing.
@@ -255,15 +260,16 @@ class Scene {
   std::vector<Pose> initial_;
   Vec3 start_stand_;
   double start_yaw_ = 0;
+  // The person: height drawn per recording (1.50-1.95 m, from the seed but not from rng_, so the
+  // scene and its plan stay those of the seed), every bone scaled by sc_ = height / 1.75 m.
+  double height_ = kRestHeightM, sc_ = 1;
+  Vec3 kRest[kBodyJoints];
+  double kThigh = 0.3801, kShin = 0.4211, kLegMax = 0.985 * (0.3801 + 0.4211);  // a leg never straightens further
   std::vector<FootStep> steps_[2];  // per foot (0 left, 1 right), in time order
   Vec3 foot0_[2];
   double foot_yaw0_[2] = {0, 0};
 };
 
-// Leg geometry (body frame): thigh hip→knee and shin knee→ankle lengths of kRest; the toe (foot
-// joint) relative to the ankle.
-constexpr double kThigh = 0.3801, kShin = 0.4211;
-constexpr double kLegMax = 0.985 * (kThigh + kShin);  // a leg never straightens further
 constexpr double kSwingS = 0.36, kSupportS = 0.04, kStepLeadS = 0.22;  // swing, double support, landing lead
 // The trunk follows the head for large gaze shifts: it covers kTrunkShare of a shift beyond
 // ~30° (none below ~17°), over a lag of kTrunkLag0..kTrunkLag1 s after the fixation begins (the
@@ -272,6 +278,16 @@ constexpr double kTrunkShare = 0.6, kTrunkFrom = 0.30, kTrunkFull = 0.70, kTrunk
 constexpr double kStepPosM = 0.10, kStepYaw = 0.30;  // a foot steps when it is this far from where it belongs
 
 void Scene::build() {
+  {
+    std::mt19937_64 g(opt_.seed * 0x9E3779B97F4A7C15ull + 0x6865696768ull);
+    height_ = 1.50 + 0.45 * std::uniform_real_distribution<double>(0, 1)(g);
+    sc_ = height_ / kRestHeightM;
+    for (int j = 0; j < kBodyJoints; ++j) kRest[j] = kRest175[j] * sc_;
+    kRest[10].y() = kRest[11].y() = kRest175[10].y();  // the toes touch the ground
+    kThigh = (kRest[4] - kRest[1]).norm();
+    kShin = (kRest[7] - kRest[4]).norm();
+    kLegMax = 0.985 * (kThigh + kShin);
+  }
   const int n_obj = std::max(1, opt_.objects);
   const int per_table = 6;
   const int n_tables = std::max(3, (n_obj + 4 + per_table - 1) / per_table);
@@ -284,7 +300,7 @@ void Scene::build() {
     for (int k = 0; k < per_table; ++k) {
       Spot s;
       s.p = radius * out + (k - 2.5) * 0.32 * tangent + Vec3(0, height, 0);
-      s.stand = Vec3(s.p.x(), 0, s.p.z()) - 0.42 * out;
+      s.stand = Vec3(s.p.x(), 0, s.p.z()) - 0.42 * sc_ * out;
       s.face_yaw = yaw_of(out);
       spots_.push_back(s);
     }
@@ -342,7 +358,15 @@ void Scene::build() {
       }
     }
     k.to_spot = empty[rng_() % empty.size()];
-    k.side = static_cast<int>(rng_() % 2);
+    {
+      // The nearer hand: coming from the spot's right (as it faces the table), the object is on the
+      // left, so the left hand (0) takes it; head-on, either.
+      const int either = static_cast<int>(rng_() % 2);
+      const Spot& a = spots_[k.from_spot];
+      const Vec3 left_axis(std::cos(a.face_yaw), 0, -std::sin(a.face_yaw));
+      const double from_left = (stand - a.stand).dot(left_axis);
+      k.side = std::abs(from_left) < 0.10 ? either : (from_left < 0 ? 0 : 1);
+    }
     k.hover = opt_.hover_fraction > 0 && uniform(0, 1) < opt_.hover_fraction;
     k.stand0 = stand;
     k.yaw0 = yaw;
@@ -350,8 +374,8 @@ void Scene::build() {
     const Spot& a = spots_[k.from_spot];
     const Spot& b = spots_[k.to_spot];
     // Stand a little to the side of the spot so the reaching hand is in front of the object.
-    const Vec3 side_a = Vec3(std::cos(a.face_yaw), 0, -std::sin(a.face_yaw)) * (k.side == 0 ? -0.15 : 0.15);
-    const Vec3 side_b = Vec3(std::cos(b.face_yaw), 0, -std::sin(b.face_yaw)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 side_a = Vec3(std::cos(a.face_yaw), 0, -std::sin(a.face_yaw)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_b = Vec3(std::cos(b.face_yaw), 0, -std::sin(b.face_yaw)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
     const Vec3 s1 = a.stand + side_a, s2 = b.stand + side_b;
     k.T0 = t;
     k.T1 = t + uniform(0.8, 2.0);
@@ -410,28 +434,42 @@ void Scene::build() {
     walked += d1 + d2;
     t = k.Tend;
   }
-  // Lean forward as far as needed for the shoulder to reach the grasp point (bisection).
+  // Lean forward as far as needed for the shoulder to reach the grasp point (bisection); where
+  // the largest lean is not enough (a tall person at a low table), bend the knees as well.
+  constexpr double kMaxLean = 1.0;
   for (auto& k : tasks_) {
-    auto lean_for = [&](const Vec3& stand_pt, double face, const Vec3& grasp) {
+    const double arm = 0.5 * sc_;  // the shoulder–grasp distance a comfortable reach keeps
+    auto lean_for = [&](const Vec3& stand_pt, double face, const Vec3& grasp, double& crouch) {
       const Vec3 shoulder_rest = kRest[k.side == 0 ? 16 : 17];
       const Vec3 spine1 = kRest[3];
-      auto shoulder_at = [&](double lean) -> Vec3 {  // a Vec3: an Eigen expression would refer to `local` after it is gone
+      auto shoulder_at = [&](double lean, double down) -> Vec3 {  // a Vec3: an Eigen expression would refer to `local` after it is gone
         Vec3 local = spine1 + rot_x(lean) * (shoulder_rest - spine1);
+        local.y() -= down;
         return Vec3(stand_pt.x(), 0, stand_pt.z()) + rot_y(face) * local;
       };
-      double lo = 0, hi = 1.0;
-      if ((shoulder_at(0) - grasp).norm() <= 0.5) return 0.0;
+      crouch = 0;
+      if ((shoulder_at(0, 0) - grasp).norm() <= arm) return 0.0;
+      double lo = 0, hi = kMaxLean;
+      if ((shoulder_at(hi, 0) - grasp).norm() > arm) {
+        double clo = 0, chi = 0.45 * sc_;  // a deep knee bend at most
+        for (int it = 0; it < 40; ++it) {
+          const double mid = 0.5 * (clo + chi);
+          ((shoulder_at(hi, mid) - grasp).norm() > arm ? clo : chi) = mid;
+        }
+        crouch = chi;
+        return hi;
+      }
       for (int it = 0; it < 40; ++it) {
         double mid = 0.5 * (lo + hi);
-        ((shoulder_at(mid) - grasp).norm() > 0.5 ? lo : hi) = mid;
+        ((shoulder_at(mid, 0) - grasp).norm() > arm ? lo : hi) = mid;
       }
       return hi;
     };
     const ObjectSpec& o = objects_[k.object];
-    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
-    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
-    k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.face1, k.P0.t + grip_offset(o));
-    k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.face2, k.P1.t + grip_offset(o));
+    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.face1, k.P0.t + grip_offset(o), k.crouch1);
+    k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.face2, k.P1.t + grip_offset(o), k.crouch2);
   }
 
   // Events and the gaze plan.
@@ -664,7 +702,7 @@ Scene::Legs Scene::legs(double t, const Vec3& p, double yaw) const {
     const double v = hxz < kLegMax ? std::sqrt(kLegMax * kLegMax - hxz * hxz) : 0.0;
     need = std::max(need, d.y() - v);
   }
-  g.drop = std::max(0.0, need);
+  g.drop = std::max({0.0, need, crouch_at(task_at(t), t)});  // no overstretched leg; a knee bend when reaching low
   for (int s = 0; s < 2; ++s) {
     g.hip[s].y() -= g.drop;
     Vec3 d = g.ankle[s] - g.hip[s];
@@ -699,16 +737,16 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
   }
   if (ti <= -2) {
     const Task& k = tasks_[-2 - ti];
-    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
     p = spots_[k.to_spot].stand + side_b;
     yaw = k.face2;
-    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
+    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
     walked = k.dist_before + (spots_[k.from_spot].stand + side_a - k.stand0).norm() + (p - (spots_[k.from_spot].stand + side_a)).norm();
     return;
   }
   const Task& k = tasks_[ti];
-  const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15);
-  const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15);
+  const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+  const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
   const Vec3 s1 = spots_[k.from_spot].stand + side_a, s2 = spots_[k.to_spot].stand + side_b;
   auto walk = [&](const Vec3& a, const Vec3& b, double ta, double tb, double y0, double yw, double yf, double base) {
     const double u = (t - ta) / (tb - ta);
@@ -750,17 +788,29 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
   }
 }
 
-double Scene::lean_at(int ti, double t) const {
+// How far into each reach the body is at t: 0 standing, 1 at the grasp (first reach) or the place
+// (second), blended smoothly in and out.
+double Scene::reach_blend(int ti, double t, double at1, double at2) const {
   if (ti < 0) return 0;
   const Task& k = tasks_[ti];
   if (t < k.T2) return 0;
-  if (t < k.T3) return k.lean1 * smoothstep((t - k.T2) / (k.T3 - k.T2));
-  if (t < k.T4) return k.lean1;
-  if (t < k.T5) return k.lean1 * (1 - smoothstep((t - k.T4) / (k.T5 - k.T4)));
+  if (t < k.T3) return at1 * smoothstep((t - k.T2) / (k.T3 - k.T2));
+  if (t < k.T4) return at1;
+  if (t < k.T5) return at1 * (1 - smoothstep((t - k.T4) / (k.T5 - k.T4)));
   if (t < k.T6) return 0;
-  if (t < k.T7) return k.lean2 * smoothstep((t - k.T6) / (k.T7 - k.T6));
-  if (t < k.release_at) return k.lean2;
-  return k.lean2 * (1 - smoothstep((t - k.release_at) / (k.Tend - k.release_at)));
+  // A hover stops 6 cm above the place: the body is bent fully by then, so the hand is at the object.
+  const double bent_by = k.hover ? k.Th : k.T7;
+  if (t < bent_by) return at2 * smoothstep((t - k.T6) / (bent_by - k.T6));
+  if (t < k.release_at) return at2;
+  return at2 * (1 - smoothstep((t - k.release_at) / (k.Tend - k.release_at)));
+}
+
+double Scene::lean_at(int ti, double t) const {
+  return ti < 0 ? 0 : reach_blend(ti, t, tasks_[ti].lean1, tasks_[ti].lean2);
+}
+
+double Scene::crouch_at(int ti, double t) const {
+  return ti < 0 ? 0 : reach_blend(ti, t, tasks_[ti].crouch1, tasks_[ti].crouch2);
 }
 
 // Where the carried object's base is while walking: in front of the body, on the hand's side.
@@ -768,7 +818,7 @@ Vec3 Scene::carry_base(const Task& k, double t) const {
   Vec3 p;
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
-  const Vec3 local((k.side == 0 ? 0.17 : -0.17), 0.95, 0.30);
+  const Vec3 local = sc_ * Vec3((k.side == 0 ? 0.17 : -0.17), 0.95, 0.30);
   return Vec3(p.x(), 0, p.z()) + rot_y(yaw + twist(t, p, yaw)) * local;  // in front of the trunk
 }
 
@@ -839,7 +889,7 @@ double trunk_share(double off) {
 // places an object at a table (the shoulder stays where the reach needs it).
 double Scene::twist(double t, const Vec3& p, double yaw) const {
   if (fix_.empty()) return 0;
-  const Vec3 eye_level(p.x(), 1.66, p.z());
+  const Vec3 eye_level(p.x(), 1.66 * sc_, p.z());
   auto C = [](double x) { return smoothstep((x - kTrunkLag0) / (kTrunkLag1 - kTrunkLag0)); };
   auto by_t0 = [](double v, const Fixation& f) { return v < f.t0; };
   auto first = std::upper_bound(fix_.begin(), fix_.end(), t - kTrunkLag1, by_t0);
@@ -905,7 +955,7 @@ BodyPose Scene::body(double t) const {
     w[s == 0 ? 10 : 11] = lg.toe[s];
   }
   const Pose head = cpf(t);
-  w[15] = w[12] + head.q * Vec3(0, 0.10, 0.03);
+  w[15] = w[12] + head.q * (sc_ * Vec3(0, 0.10, 0.03));
   // Arms: the reaching hand follows the plan; the other hangs and swings.
   for (int side = 0; side < 2; ++side) {
     const int sh = side == 0 ? 16 : 17, el = side == 0 ? 18 : 19, wr = side == 0 ? 20 : 21;
@@ -934,7 +984,7 @@ BodyPose Scene::body(double t) const {
     // Two-bone arm: elbow from the shoulder-wrist distance, bending down and out.
     const Vec3 s = w[sh];
     Vec3 d = wrist - s;
-    const double L1 = 0.28, L2 = 0.27;
+    const double L1 = 0.28 * sc_, L2 = 0.27 * sc_;
     double dist = std::max(1e-6, d.norm());
     if (dist > L1 + L2) {
       wrist = s + d * ((L1 + L2) / dist);
@@ -980,7 +1030,7 @@ Pose Scene::cpf(double t) const {
   const Eigen::Matrix3d upper = rot_y(twist(t, p, yaw)) * rot_x(lean);
   const Vec3 spine = kRest[3] - Vec3(0, drop, 0);
   const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (spine + upper * (kRest[12] - kRest[3]));
-  const Vec3 eye = neck + Vec3(0, 0.14, 0) + rot_y(yaw) * Vec3(0, 0, 0.10);
+  const Vec3 eye = neck + sc_ * (Vec3(0, 0.14, 0) + rot_y(yaw) * Vec3(0, 0, 0.10));
   auto head_angles = [&](const Fixation& f, double& hy, double& hp) {
     const Vec3 d = look_point_nominal(f) - eye;
     const double ty = yaw_of(d);
@@ -1004,7 +1054,7 @@ Pose Scene::cpf(double t) const {
     }
   }
   const Eigen::Matrix3d r = rot_y(hy) * rot_x(hp);
-  return {neck + r * Vec3(0, 0.14, 0.10), Quat(r).normalized()};
+  return {neck + r * (sc_ * Vec3(0, 0.14, 0.10)), Quat(r).normalized()};
 }
 
 // ---------------------------------------------------------------------------- writing

@@ -172,5 +172,63 @@ TEST(ScenarioBody, TheTrunkFollowsLargeGazeShiftsAfterTheEyes) {
   EXPECT_LT(early, 0.5 * late);
 }
 
+TEST(ScenarioBody, EachRecordingHasItsOwnHeightWithProportionalBones) {
+  std::vector<double> heights;
+  for (std::uint64_t seed : {2u, 7u}) {
+    const BodyPose& j = recorded(seed).body.front().joints;  // standing at the start
+    const double thigh = (j[4] - j[1]).norm(), shin = (j[7] - j[4]).norm();
+    const double upper_arm = (j[18] - j[16]).norm(), forearm = (j[20] - j[18]).norm();
+    // The 1.75 m rest skeleton's proportions: thigh 0.380, shin 0.421, upper arm 0.28, forearm 0.27.
+    EXPECT_NEAR(shin / thigh, 0.4211 / 0.3801, 2e-3);
+    EXPECT_NEAR(upper_arm / thigh, 0.28 / 0.3801, 2e-3);
+    EXPECT_NEAR(forearm / thigh, 0.27 / 0.3801, 2e-3);
+    const double height = 1.75 * thigh / 0.3801;
+    EXPECT_GE(height, 1.50);
+    EXPECT_LE(height, 1.95);
+    // The head and shoulders sit at their share of the height (upright, legs nearly straight).
+    EXPECT_NEAR(j[16].y() / height, 1.41 / 1.75, 0.01);
+    EXPECT_NEAR(j[12].y() / height, 1.50 / 1.75, 0.01);
+    heights.push_back(height);
+  }
+  EXPECT_GT(std::abs(heights[0] - heights[1]), 0.01);
+}
+
+
+// Tall and short people alike reach every grasp and every place: at each pick and put a wrist is
+// at the object (the arm never falls short), and a tall person at a low table bends the knees.
+TEST(ScenarioBody, EveryGraspIsReachedAndTallPeopleBendTheirKnees) {
+  bool saw_tall = false, saw_short = false, saw_crouch = false;
+  for (std::uint64_t seed = 20; seed < 28; ++seed) {
+    sim::ScenarioOptions o;
+    o.duration_s = 90;
+    o.objects = 8;
+    o.seed = seed;
+    o.body_hz = 20;
+    const std::string dir = test::scenario("body-" + std::to_string(seed), o);
+    const auto& body = recorded(seed).body;
+    const BodyPose& j0 = body.front().joints;
+    const double height = 1.75 * (j0[4] - j0[1]).norm() / 0.3801;
+    saw_tall |= height > 1.85;
+    saw_short |= height < 1.60;
+    const double pelvis_standing = j0[0].y();
+    const auto events = sim::read_ground_truth(dir);
+    ASSERT_GT(events.size(), 4u) << "seed " << seed;
+    for (const auto& e : events) {
+      const auto near = std::min_element(body.begin(), body.end(), [&](const BodySample& a, const BodySample& b) {
+        return std::llabs(a.t - e.t_event) < std::llabs(b.t - e.t_event);
+      });
+      ASSERT_LT(std::llabs(near->t - e.t_event), 60'000'000LL) << "seed " << seed;
+      const Vec3 grip = e.target.center + Vec3(0, 0.04, 0);
+      const double gap = std::min((near->joints[20] - grip).norm(), (near->joints[21] - grip).norm());
+      EXPECT_LT(gap, 0.08) << "seed " << seed << " height " << height << " " << e.object << " at "
+                           << e.t_event;
+      if (height > 1.85 && pelvis_standing - near->joints[0].y() > 0.03) saw_crouch = true;
+    }
+  }
+  EXPECT_TRUE(saw_tall);
+  EXPECT_TRUE(saw_short);
+  EXPECT_TRUE(saw_crouch);
+}
+
 }  // namespace
 }  // namespace pr
