@@ -57,7 +57,8 @@ t0=$(date +%s)
 train_stage "$PRE" "${PRE_ARGS[@]}"
 
 # 3. Fine-tuning and release, one model per condition.
-for pair in text:none goal-pose:goal-pose object-location:object-location; do
+# Object location first: the model the targets are about, if time runs short.
+for pair in object-location:object-location goal-pose:goal-pose text:none; do
   name=${pair%%:*}
   cond=${pair#*:}
   ft="$WORK/finetuned-$name.pt"
