@@ -1,4 +1,5 @@
 // primereach — curate gaze-primed pick/put motion from egocentric recordings.
+#include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -41,6 +42,9 @@ int run_model_binary(char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // A file over RLIMIT_FSIZE then fails its write with EFBIG, which names the file and exits 70 with
+  // nothing half-written, instead of SIGXFSZ killing the process silently (kept across exec).
+  std::signal(SIGXFSZ, SIG_IGN);
   if (is_model_command(argc, argv)) return run_model_binary(argv);
   // Logs go to stderr; data and tables go to files and stdout.
   auto logger = spdlog::stderr_color_mt("primereach");

@@ -15,6 +15,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include "nodes/io/output_error.hpp"
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/csv.hpp"
 #include "nodes/feature_encoder.hpp"
@@ -76,13 +77,13 @@ std::string csv_field(const std::string& s) {
 
 std::FILE* open_or_throw(const std::string& path, const char* mode) {
   std::FILE* f = std::fopen(path.c_str(), mode);
-  if (!f) throw std::runtime_error(fmt::format("{}: cannot open ({})", path, std::strerror(errno)));
+  if (!f) throw OutputError(fmt::format("{}: cannot open ({})", path, std::strerror(errno)));
   return f;
 }
 
 void put(std::FILE* f, std::string_view text, const std::string& path) {
   if (std::fwrite(text.data(), 1, text.size(), f) != text.size())
-    throw std::runtime_error(fmt::format("{}: write failed ({})", path, std::strerror(errno)));
+    throw OutputError(fmt::format("{}: write failed ({})", path, std::strerror(errno)));
 }
 
 // A file streamed under a temp name and renamed into place by commit(); dropped if never committed.
@@ -103,7 +104,7 @@ class AtomicStream {
     f_ = nullptr;
     if (rc != 0) {
       std::remove(tmp_.c_str());
-      throw std::runtime_error(tmp_ + ": close failed");
+      throw OutputError(tmp_ + ": close failed");
     }
     fs::rename(tmp_, path_);
   }
@@ -116,10 +117,10 @@ class AtomicStream {
 // fsync a file or a folder, so that what a journal line points to is on disk before the line.
 void sync_path(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw std::runtime_error(fmt::format("{}: cannot open to sync ({})", path, std::strerror(errno)));
+  if (fd < 0) throw OutputError(fmt::format("{}: cannot open to sync ({})", path, std::strerror(errno)));
   const int rc = ::fsync(fd), err = errno;
   ::close(fd);
-  if (rc != 0) throw std::runtime_error(fmt::format("{}: fsync failed ({})", path, std::strerror(err)));
+  if (rc != 0) throw OutputError(fmt::format("{}: fsync failed ({})", path, std::strerror(err)));
 }
 
 constexpr std::string_view kDiscardedHeader = "dataset,recording,key,action,t_event_s,stage,reason,window_start_s\n";
@@ -254,7 +255,10 @@ void DatasetWriter::ensure_staging() {
   if (staged_) return;
   std::error_code ec;
   fs::remove_all(staging_, ec);
-  for (const char* sub : kSubfolders) fs::create_directories(fs::path(staging_) / sub);
+  for (const char* sub : kSubfolders) {
+    if (fs::create_directories(fs::path(staging_) / sub, ec); ec)
+      throw OutputError(fmt::format("{}/{}: cannot create ({})", staging_, sub, ec.message()));
+  }
   spill_ = open_or_throw((fs::path(staging_) / ".index-entries.jsonl").string(), "w+b");
   discarded_csv_ = open_or_throw((fs::path(staging_) / "discarded.csv").string(), "wb");
   put(discarded_csv_, kDiscardedHeader, staging_);
@@ -350,7 +354,18 @@ DatasetWriter::RecordingInfo& DatasetWriter::recording_for(StreamId stream) {
   return recordings_[stream_key_.at(stream)];
 }
 
-void DatasetWriter::process(const Envelope& in, Emitter&) {
+void DatasetWriter::process(const Envelope& in, Emitter& out) {
+  try {
+    process_message(in, out);
+  } catch (const OutputError& e) {
+    // Something already accepted could not be written: the dataset would be incomplete, so it is
+    // not published (finish), and the run fails.
+    if (failure_.empty()) failure_ = fmt::format("{}: {}", type(), e.what());
+    throw;
+  }
+}
+
+void DatasetWriter::process_message(const Envelope& in, Emitter&) {
   if (live_) open_live();
   switch (in.type()) {
     case MsgType::kStreamInfo: {
@@ -683,7 +698,7 @@ void DatasetWriter::finish(Emitter&) {
   }
   std::sort(discard_rows_.begin(), discard_rows_.end());
   for (const auto& r : discard_rows_) put(discarded_csv_, r, staging_);
-  if (std::fclose(discarded_csv_) != 0) throw std::runtime_error(staging_ + "/discarded.csv: close failed");
+  if (std::fclose(discarded_csv_) != 0) throw OutputError(staging_ + "/discarded.csv: close failed");
   discarded_csv_ = nullptr;
   replace_folder(staging_, out_);
   finished_ = true;
@@ -754,7 +769,7 @@ void DatasetWriter::open_live() {
   for (const char* sub : kSubfolders) fs::create_directories(fs::path(out_) / sub);
   const std::string path = journal_of(out_);
   journal_fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (journal_fd_ < 0) throw std::runtime_error(fmt::format("{}: cannot open ({})", path, std::strerror(errno)));
+  if (journal_fd_ < 0) throw OutputError(fmt::format("{}: cannot open ({})", path, std::strerror(errno)));
   // One writer per journal; the lock goes with the process, so a killed session does not hold it.
   if (::flock(journal_fd_, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
@@ -783,7 +798,7 @@ void DatasetWriter::replay_journal() {
       spdlog::warn("dataset_writer: {}:{}: incomplete last line ({} bytes, no newline) truncated away", path, lineno,
                    line.size());
       if (::ftruncate(journal_fd_, static_cast<off_t>(offset)) != 0 || ::fsync(journal_fd_) != 0)
-        throw std::runtime_error(fmt::format("{}: cannot truncate ({})", path, std::strerror(errno)));
+        throw OutputError(fmt::format("{}: cannot truncate ({})", path, std::strerror(errno)));
       break;
     }
     try {
@@ -912,12 +927,12 @@ std::uint64_t DatasetWriter::append_journal(const std::string& text) {
       if (errno == EINTR) continue;
       const int err = errno;
       if (::ftruncate(journal_fd_, static_cast<off_t>(at)) != 0) {}  // no half line for the next append to follow
-      throw std::runtime_error(fmt::format("{}: append failed ({})", journal_of(out_), std::strerror(err)));
+      throw OutputError(fmt::format("{}: append failed ({})", journal_of(out_), std::strerror(err)));
     }
     done += static_cast<std::size_t>(n);
   }
   if (::fsync(journal_fd_) != 0)
-    throw std::runtime_error(fmt::format("{}: fsync failed ({})", journal_of(out_), std::strerror(errno)));
+    throw OutputError(fmt::format("{}: fsync failed ({})", journal_of(out_), std::strerror(errno)));
   journal_size_ += text.size();
   dirty_ = true;
   return at;

@@ -126,6 +126,7 @@ class DatasetWriter : public Node {
   LiveCounters live_counters() const { return {written_, duplicates_, other_duplicates_, rewrites_}; }
 
  private:
+  void process_message(const Envelope& in, Emitter& out);  // process(), which fails the dataset on an OutputError
   // Per-sequence metadata stays on disk (offline: a spill file in the staging folder; live: the
   // journal) so that memory does not grow with the recording; only what sorting and the split need
   // is kept.

@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "nodes/io/output_error.hpp"
+
 namespace pr {
 
 bool process_safely(Node& node, const Envelope& in, Emitter& out) {
@@ -13,8 +15,10 @@ bool process_safely(Node& node, const Envelope& in, Emitter& out) {
   } catch (const std::exception& ex) {
     auto where = fmt::format("stream {}:seq {}", in.header.stream, in.header.seq);
     spdlog::error("{}: {} ({} message): {}", node.type(), where, to_string(in.type()), ex.what());
+    // A bad input spoils one message; an output that cannot be written spoils the run.
+    const bool fatal = dynamic_cast<const OutputError*>(&ex) != nullptr;
     out.emit(make_envelope(in.header.stream, 0, in.header.t_capture,
-                           ErrorReport{node.type(), where, ex.what(), false}));
+                           ErrorReport{node.type(), where, ex.what(), fatal}));
     // An end of stream must still travel on, or downstream never flushes the stream.
     if (in.type() == MsgType::kEndOfStream) out.emit(in);
     return false;

@@ -1,4 +1,5 @@
 // primereach-model — the commands that need libtorch (started by `primereach` for them).
+#include <csignal>
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <malloc.h>
@@ -10,6 +11,7 @@
 #include "nodes/generator.hpp"
 
 int main(int argc, char** argv) {
+  std::signal(SIGXFSZ, SIG_IGN);  // over RLIMIT_FSIZE a write fails (EFBIG) and is reported, as in primereach
   // Keep freed tensor memory in the heap: glibc otherwise maps and unmaps every large tensor, and
   // the page faults cost more than the arithmetic at the small model size (up to 4x for linear).
   mallopt(M_MMAP_THRESHOLD, 256 << 20);

@@ -1,5 +1,7 @@
 #include "nodes/io/atomic_file.hpp"
 
+#include "nodes/io/output_error.hpp"
+
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
@@ -20,7 +22,7 @@ std::string temp_name_for(const std::string& path) {
 void write_file_atomic(const std::string& path, std::string_view bytes) {
   const std::string tmp = temp_name_for(path);
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error(fmt::format("{}: cannot create ({})", tmp, std::strerror(errno)));
+  if (fd < 0) throw OutputError(fmt::format("{}: cannot create ({})", tmp, std::strerror(errno)));
   std::size_t done = 0;
   while (done < bytes.size()) {
     ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -29,19 +31,19 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
       int err = errno;
       ::close(fd);
       ::unlink(tmp.c_str());
-      throw std::runtime_error(fmt::format("{}: write failed ({})", tmp, std::strerror(err)));
+      throw OutputError(fmt::format("{}: write failed ({})", tmp, std::strerror(err)));
     }
     done += static_cast<std::size_t>(n);
   }
   if (::close(fd) != 0) {
     int err = errno;
     ::unlink(tmp.c_str());
-    throw std::runtime_error(fmt::format("{}: close failed ({})", tmp, std::strerror(err)));
+    throw OutputError(fmt::format("{}: close failed ({})", tmp, std::strerror(err)));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     int err = errno;
     ::unlink(tmp.c_str());
-    throw std::runtime_error(fmt::format("{}: rename to {} failed ({})", tmp, path, std::strerror(err)));
+    throw OutputError(fmt::format("{}: rename to {} failed ({})", tmp, path, std::strerror(err)));
   }
 }
 

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sys/wait.h>
 
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
@@ -82,6 +83,30 @@ TEST(CurateBadInput, AnHdEpicVideoIdTooLongForAFileNameIsNamedAndTheExitIs65) {
   EXPECT_NE(log.find("assoc_info.json"), std::string::npos);
   EXPECT_LT(log.size(), 100'000u);  // the id is named cut short, not copied whole
   EXPECT_TRUE(fs::exists(out + "/index.json")) << log.substr(0, 4000);
+}
+
+
+// Out of room: a file over RLIMIT_FSIZE (as a full disk or a quota) fails its write; the error names
+// the file, the exit is 70, and neither the dataset nor its staging folder is left half-written. An
+// earlier dataset at --out stays as it was.
+TEST(CurateBadInput, AWriteThatFailsNamesTheFileExits70AndLeavesNoHalfWrittenDataset) {
+  const std::string root = test::temp_dir("curate_out_of_room");
+  const std::string rec = test::scenario_in(root, "rec", small(43));
+  const std::string out = root + "/dataset";
+  ASSERT_EQ(test::run_binary(fmt::format("curate --format adt {} --out {}", rec, out), root + "/first.log"), 0);
+  const auto before = test::folder_contents(out);
+  // 8 KiB per file: the small .npy files fit, the features and index do not.
+  const std::string cmd =
+      fmt::format("ulimit -f 8; exec {} curate --format adt {} --out {} >{}/full.log 2>&1", PR_BINARY, rec, out, root);
+  const int status = std::system(("bash -c '" + cmd + "'").c_str());
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by a signal: " << (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  EXPECT_EQ(WEXITSTATUS(status), 70);
+  const std::string log = test::read_text(root + "/full.log");
+  EXPECT_NE(log.find("File too large"), std::string::npos) << log;
+  EXPECT_NE(log.find(".npy"), std::string::npos) << log;  // the file is named
+  EXPECT_EQ(test::folder_contents(out), before);          // the earlier dataset is untouched
+  for (const auto& e : fs::directory_iterator(root))
+    EXPECT_EQ(e.path().filename().string().find("dataset.partial"), std::string::npos) << e.path();
 }
 
 }  // namespace
