@@ -181,6 +181,13 @@ int CsvReader::require(std::string_view name) const {
 
 std::string CsvReader::where() const { return fmt::format("{}:{}", path_, line_); }
 
+namespace {
+// No row of the formats read here comes near this (docs/reliability.md): a longer line is not
+// held whole. CsvReader skips it with a DataError naming its line; CsvChunker keeps only its first
+// kMaxCsvLineBytes, so its row is reported as malformed at its line.
+constexpr std::size_t kMaxCsvLineBytes = std::size_t{16} << 20;  // 16 MiB
+}  // namespace
+
 bool CsvReader::read_line(std::string_view& line) {
   carry_.clear();
   for (;;) {
@@ -190,6 +197,11 @@ bool CsvReader::read_line(std::string_view& line) {
       if (nl) {
         std::size_t len = static_cast<const char*>(nl) - start;
         ++line_;
+        if (carry_.size() + len > kMaxCsvLineBytes) {
+          begin_ += len + 1;
+          carry_.clear();
+          throw DataError(where(), fmt::format("a line over {} MiB; skipped", kMaxCsvLineBytes >> 20));
+        }
         if (carry_.empty()) {
           line = std::string_view(start, len);
         } else {
@@ -200,12 +212,16 @@ bool CsvReader::read_line(std::string_view& line) {
         if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
         return true;
       }
-      carry_.append(start, end_ - begin_);
+      if (carry_.size() <= kMaxCsvLineBytes) carry_.append(start, std::min(end_ - begin_, kMaxCsvLineBytes + 1));
       begin_ = end_;
     }
     if (eof_) {
       if (carry_.empty()) return false;
       ++line_;  // last line without a newline
+      if (carry_.size() > kMaxCsvLineBytes) {
+        carry_.clear();
+        throw DataError(where(), fmt::format("a line over {} MiB; skipped", kMaxCsvLineBytes >> 20));
+      }
       line = carry_;
       if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
       return true;
@@ -273,7 +289,27 @@ bool CsvChunker::next(std::string& text, bool& at_end) {
       text.resize(cut);
       return true;
     }
-    // A line longer than a chunk: read on until it ends.
+    // A line longer than a chunk: read on until it ends, keeping at most kMaxCsvLineBytes of it.
+    if (text.size() > kMaxCsvLineBytes) {
+      std::string tail;
+      for (;;) {
+        tail.resize(chunk_bytes_);
+        const std::size_t n = std::fread(tail.data(), 1, tail.size(), file_);
+        if (n == 0) {
+          eof_ = true;
+          break;
+        }
+        if (const void* end = std::memchr(tail.data(), '\n', n)) {
+          const std::size_t at = static_cast<const char*>(end) - tail.data();
+          text.resize(kMaxCsvLineBytes);
+          text += '\n';
+          carry_.assign(tail.data() + at + 1, n - at - 1);
+          return true;
+        }
+      }
+      text.resize(kMaxCsvLineBytes);
+      break;
+    }
   }
   at_end = true;
   return !text.empty();

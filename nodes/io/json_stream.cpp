@@ -93,6 +93,14 @@ void JsonArrayStream::read_value(std::string* out) {
   // characters are copied at once; only quotes, escapes, brackets and separators are looked at.
   int depth = 0;
   bool in_string = false;
+  const std::size_t first_line = line_;
+  auto over_limit = [&](const std::string& what) {
+    done_ = true;
+    throw DataError(fmt::format("{}:{}", path_, first_line), fmt::format("JSON in the array '{}': {}", key_, what));
+  };
+  auto open_bracket = [&] {
+    if (++depth > kMaxJsonDepth) over_limit(fmt::format("an element nested deeper than {} levels", kMaxJsonDepth));
+  };
   if (pending_ >= 0) {  // a character handed back by skip_ws
     const char c = static_cast<char>(pending_);
     pending_ = -1;
@@ -102,7 +110,7 @@ void JsonArrayStream::read_value(std::string* out) {
     }
     if (out) *out += c;
     if (c == '"') in_string = true;
-    else if (c == '{' || c == '[') ++depth;
+    else if (c == '{' || c == '[') open_bracket();
     else if (c == '\n') ++line_;
   }
   for (;;) {
@@ -154,7 +162,7 @@ void JsonArrayStream::read_value(std::string* out) {
         return;
       }
       if (c == '"') in_string = true;
-      else if (c == '{' || c == '[') ++depth;
+      else if (c == '{' || c == '[') open_bracket();
       else if (c == '}' || c == ']') {
         if (--depth == 0) {
           if (out) out->append(start, p + 1);
@@ -165,6 +173,8 @@ void JsonArrayStream::read_value(std::string* out) {
     }
     if (out) out->append(start, p);
     pos_ = buf_.size();
+    if (out && out->size() > kMaxJsonElementBytes)  // e.g. a stray quote that runs to the end of the file
+      over_limit(fmt::format("an element over {} MiB", kMaxJsonElementBytes >> 20));
   }
 }
 

@@ -11,6 +11,11 @@
 
 namespace pr {
 
+/// Limits on what one file may make the reader hold (docs/reliability.md): an element deeper or
+/// larger than these is a DataError naming file:line, and the stream ends there.
+inline constexpr int kMaxJsonDepth = 64;
+inline constexpr std::size_t kMaxJsonElementBytes = std::size_t{64} << 20;  // 64 MiB
+
 class JsonArrayStream {
  public:
   /// Positions the stream inside the array stored under the top-level `key`.
@@ -20,8 +25,8 @@ class JsonArrayStream {
   JsonArrayStream& operator=(const JsonArrayStream&) = delete;
 
   /// The next element's raw text and the line it starts on; false after the closing bracket.
-  /// Throws DataError on a truncated file or on anything but a comma between elements, and
-  /// returns false from then on.
+  /// Throws DataError on a truncated file, on anything but a comma between elements, or on an
+  /// element over the limits above, and returns false from then on.
   bool next(std::string& element, std::size_t& line);
   const std::string& path() const { return path_; }
 

@@ -4,6 +4,8 @@
 #include "nodes/io/csv.hpp"
 
 #include <fmt/format.h>
+#include <algorithm>
+#include <filesystem>
 #include <gtest/gtest.h>
 
 #include <limits>
@@ -428,6 +430,45 @@ TEST(Csv, LineNumbersAcrossEverything) {
   }
   EXPECT_EQ(gi, good.size());
   EXPECT_EQ(bi, bad.size());
+}
+
+
+// A line over 16 MiB (a damaged file with its newlines gone, a field of megabytes) is not held
+// whole: the row reader skips it naming its line and goes on; the chunker keeps only its first
+// 16 MiB, so the line numbering of what follows is unchanged.
+TEST(Csv, ALineOverSixteenMebibytesIsNamedAndSkipped) {
+  constexpr std::size_t kLimit = std::size_t{16} << 20;
+  const std::string huge(kLimit + (3 << 20), '7');
+  for (const bool last : {false, true}) {
+    SCOPED_TRACE(last ? "the last line" : "a middle line");
+    const auto path = csv_file(last ? "over_limit_last.csv" : "over_limit.csv",
+                               "a,b\n1,2\n3," + huge + (last ? std::string() : "\n5,6\n"));
+    CsvReader r(path);
+    ASSERT_TRUE(r.next());
+    const std::string msg = data_error([&] { r.next(); });
+    EXPECT_TRUE(contains(msg, path + ":3")) << msg.substr(0, 200);
+    EXPECT_TRUE(contains(msg, "a line over 16 MiB; skipped")) << msg.substr(0, 200);
+    if (!last) {
+      ASSERT_TRUE(r.next());
+      EXPECT_EQ(r.field(0), "5");
+      EXPECT_EQ(r.line(), 4u);
+    }
+    EXPECT_FALSE(r.next());
+
+    CsvChunker c(path, 256 << 10);
+    std::string text, all;
+    bool at_end = false;
+    while (c.next(text, at_end)) {
+      EXPECT_LE(text.size(), kLimit + (256u << 10) + 1);
+      all += text;
+    }
+    EXPECT_LT(all.size(), kLimit + 100);
+    EXPECT_EQ(std::count(all.begin(), all.end(), '\n'), last ? 1 : 3);  // after the header
+    if (!last) {
+      EXPECT_EQ(all.substr(all.size() - 4), "5,6\n");
+    }
+    std::filesystem::remove(path);
+  }
 }
 
 }  // namespace

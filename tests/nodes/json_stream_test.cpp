@@ -3,6 +3,7 @@
 #include "nodes/io/json_stream.hpp"
 
 #include <fmt/format.h>
+#include <filesystem>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -553,6 +554,38 @@ TEST(JsonCursor, MalformedTextIsDataError) {
   data_error([&] { s.string_value(); });
   JsonCursor k("{1: 2}", "key");
   data_error([&] { k.object([&](std::string_view) { k.skip(); }); });
+}
+
+
+// Limits: nesting beyond kMaxJsonDepth, or one element over kMaxJsonElementBytes (a stray quote
+// that turns the rest of a large file into one string), is named with the element's line, and the
+// stream ends there instead of holding the file in memory.
+TEST(JsonArrayStream, AnElementTooDeepOrTooLargeIsNamedAndEndsTheStream) {
+  const auto nested = [](int levels) { return std::string(levels, '[') + "1" + std::string(levels, ']'); };
+  EXPECT_EQ(read_all(json_file("deep_ok.json", "{\"frames\": [" + nested(kMaxJsonDepth) + "]}"), "frames").size(), 1u);
+  struct Case {
+    std::string name, text, says;
+  };
+  const std::string big(kMaxJsonElementBytes + (1 << 20), 'x');
+  for (const Case& c : {Case{"too_deep.json", "{\"frames\": [{\"t\": 1},\n" + nested(kMaxJsonDepth + 1) + ", {\"t\": 3}]}",
+                             "nested deeper than 64 levels"},
+                        Case{"too_big.json", "{\"frames\": [{\"t\": 1},\n{\"t\": \"" + big + "\"}, {\"t\": 3}]}",
+                             "an element over 64 MiB"}}) {
+    SCOPED_TRACE(c.name);
+    const auto path = json_file(c.name, c.text);
+    JsonArrayStream s(path, "frames");
+    std::string e;
+    std::size_t line = 0, n = 0;
+    const std::string msg = data_error([&] {
+      while (s.next(e, line)) ASSERT_LT(++n, 2u);
+    });
+    EXPECT_EQ(n, 1u);
+    EXPECT_TRUE(contains(msg, path + ":2")) << msg.substr(0, 300);
+    EXPECT_TRUE(contains(msg, c.says)) << msg.substr(0, 300);
+    EXPECT_LT(msg.size(), 1000u);
+    EXPECT_FALSE(s.next(e, line));
+    std::filesystem::remove(path);
+  }
 }
 
 }  // namespace
