@@ -208,6 +208,7 @@ Registry::Registry() {
              {"idle_s", "10 — a stream silent this long is ended as if by bye"},
              {"queue", "4096 — envelopes waiting for the graph; beyond, sample batches are dropped (overflows)"},
              {"max_message_mb", "16 — larger messages are counted (oversized) and dropped"},
+             {"max_streams", "1024 — streams one receiver keeps; a new one beyond is refused (too_many_streams)"},
              {"counters", "(none) — write the per-stream counters as JSON here at the end"},
              {"progress_s", "0 — a progress line this often: streams, rates, drops, lag"},
              {"duration_s", "0 — end after this long (0: until SIGINT/SIGTERM)"},

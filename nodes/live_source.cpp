@@ -72,6 +72,7 @@ LiveSource::LiveSource(const Params& p)
       idle_s_(p.real("idle_s", 10.0)),
       queue_max_(static_cast<std::size_t>(p.integer("queue", 4096))),
       max_bytes_(static_cast<std::size_t>(p.real("max_message_mb", 16.0) * (1 << 20))),
+      max_streams_(static_cast<std::size_t>(p.integer("max_streams", 1024))),
       counters_file_(p.str("counters")),
       progress_s_(p.real("progress_s", 0.0)),
       duration_s_(p.real("duration_s", 0.0)),
@@ -80,6 +81,7 @@ LiveSource::LiveSource(const Params& p)
   if (idle_s_ <= 0) throw ConfigError(fmt::format("live_source: idle_s={} must be positive", idle_s_));
   if (queue_max_ < 1) throw ConfigError("live_source: queue must be at least 1");
   if (max_bytes_ < 1024) throw ConfigError("live_source: max_message_mb is too small");
+  if (max_streams_ < 1) throw ConfigError("live_source: max_streams must be at least 1");
   // Bind here, so a bad endpoint is a configuration error before the graph runs, and a client
   // that connects as soon as this returns is heard.
   std::promise<std::string> bound;
@@ -209,7 +211,7 @@ void LiveSource::run() {
 void LiveSource::count_malformed(const std::string& stream, const std::string& kind, const std::string& what,
                                  long long seq) {
   Counts* c = &unidentified_;
-  if (!stream.empty()) {
+  if (!stream.empty() && known_stream(stream)) {
     StreamState& st = streams_[stream];
     c = st.session.open ? &st.session.counts : &st.closed;
   }
@@ -315,7 +317,19 @@ void LiveSource::push(Envelope e, StreamState& st, bool droppable) {
   cv_.notify_all();
 }
 
+bool LiveSource::known_stream(const std::string& stream) {
+  if (streams_.count(stream) || streams_.size() < max_streams_) return true;
+  // Every stream keeps its counters for the run, so their number is bounded: a client that
+  // invents stream ids cannot grow the receiver without end.
+  ++unidentified_.messages;
+  if (++unidentified_.malformed["too_many_streams"] <= 3)
+    spdlog::warn("live_source: stream {}: refused, {} streams already (max_streams)", stream.substr(0, 80),
+                 max_streams_);
+  return false;
+}
+
 void LiveSource::handle_message(live::Message m, TimeNs wall_in) {
+  if (!known_stream(m.stream)) return;
   StreamState& st = streams_[m.stream];
   Session& s = st.session;
   const auto* hello = std::get_if<live::Hello>(&m.body);

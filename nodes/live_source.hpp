@@ -18,14 +18,15 @@
 //   their type (late_<type>, dropped), objects rows of an uid without object_info
 //   (unknown_object_rows, dropped), malformed messages by kind (malformed_<kind>: multi_frame,
 //   oversized, not_msgpack, not_a_map, missing_key, wrong_type, unequal_columns, not_finite,
-//   unknown_type, bad_version, bad_stream, bad_value; a message without a usable stream id is
-//   counted under "(unidentified)"), and sample batches dropped because the graph fell behind
+//   unknown_type, bad_version, bad_stream, bad_value; a message without a usable stream id, or of
+//   a new stream once max_streams are known (too_many_streams), is counted under
+//   "(unidentified)"), and sample batches dropped because the graph fell behind
 //   (overflows: more than `queue` envelopes waiting). Control messages are never dropped.
 // At the end the per-stream totals are logged as a table; with counters=FILE they are also written
 // as JSON (atomically), every 10 s during the session and at its end.
 //
 // Parameters: listen (required: tcp://*:5560, ipc:///tmp/pr-live), idle_s = 10, queue = 4096,
-//   max_message_mb = 16, counters = (file), progress_s = 0 (periodic line: streams, rates, drops,
+//   max_message_mb = 16, max_streams = 1024, counters = (file), progress_s = 0 (periodic line: streams, rates, drops,
 //   lag), duration_s = 0 (end after this long; 0 = until stopped), stop_after = 0 (end once this
 //   many sessions have ended and none is open; 0 = never)
 // Example: primereach run "live_source listen=tcp://*:5560 ! gaze_projector ! reach_detector !
@@ -107,6 +108,8 @@ class LiveSource : public Source {
   double idle_s_;
   std::size_t queue_max_;
   std::size_t max_bytes_;
+  std::size_t max_streams_;
+  bool known_stream(const std::string& stream);  // false (counted) for a new stream past max_streams_
   std::string counters_file_;
   double progress_s_, duration_s_;
   std::int64_t stop_after_;

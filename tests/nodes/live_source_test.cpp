@@ -5,6 +5,7 @@
 #include <chrono>
 #include <functional>
 #include <msgpack.hpp>
+#include <set>
 #include <thread>
 #include <unistd.h>
 #include <zmq.hpp>
@@ -264,6 +265,37 @@ TEST(LiveSource, ABadEndpointIsAConfigurationError) {
   Params p;
   p.set("listen", "tcp://not-an-interface-name:1");
   EXPECT_THROW(LiveSource src(p), ConfigError);
+}
+
+
+// Limits: a receiver keeps at most max_streams streams; the messages of a further stream are refused
+// and counted (too_many_streams, under "(unidentified)"), and the known streams go on.
+TEST(LiveSource, StreamsBeyondMaxStreamsAreRefusedAndCounted) {
+  const auto ep = endpoint("max_streams");
+  Params p = source_params(ep, 5, 2);
+  p.set("max_streams", "2");
+  LiveSource src(p);
+  {
+    Client a(ep, "a"), b(ep, "b"), c(ep, "c");
+    a.hello();
+    b.hello();
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // a and b are known before c
+    c.hello();
+    c.send(poses(0, 3));
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // heard before the byes end the run
+    a.send(poses(0, 3));
+    b.send(poses(0, 3));
+    a.send(live::Bye{});
+    b.send(live::Bye{});
+  }
+  auto env = drain(src);
+  std::set<std::string> opened;
+  for (const auto& e : env)
+    if (const auto* i = e.get<StreamInfo>()) opened.insert(i->recording);
+  EXPECT_EQ(opened, (std::set<std::string>{"a", "b"}));
+  const auto totals = src.counts();
+  ASSERT_TRUE(totals.count("(unidentified)"));
+  EXPECT_EQ(totals.at("(unidentified)").malformed.at("too_many_streams"), 2);
 }
 
 }  // namespace
