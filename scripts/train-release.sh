@@ -10,8 +10,10 @@
 #   models/small-<name>.loss.csv  the loss curve (train writes OUT.loss.csv)
 #
 # Every stage resumes where it stopped (train --checkpoint-every, then --resume), so the script can
-# be run again after an interruption. Sized for a few CPU hours on 2 cores; override with
+# be run again after an interruption, and a stage whose release is newer than its checkpoint is not
+# redone. Sized for a few CPU hours on 2 cores; override with
 #   PRETRAIN_STEPS=... FINETUNE_STEPS=... WORK=runs/release DATA=../shared/data SEED=1
+#   FINETUNE_STEPS_TEXT=... FINETUNE_STEPS_GOAL_POSE=... FINETUNE_STEPS_OBJECT_LOCATION=... (one stage)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${B:-build/primereach}
@@ -62,8 +64,13 @@ for pair in object-location:object-location goal-pose:goal-pose text:none; do
   name=${pair%%:*}
   cond=${pair#*:}
   ft="$WORK/finetuned-$name.pt"
-  train_stage "$ft" --init "$PRE" --dataset "$CORPUS" --condition "$cond" --steps "$FINETUNE_STEPS" --batch 16 \
-    --lr 1e-4 --seed "$SEED"
+  if [ -f "models/small-$name.pt" ] && [ "models/small-$name.pt" -nt "$ft" ]; then
+    log "models/small-$name.pt is already released from $ft"
+    continue
+  fi
+  steps_var="FINETUNE_STEPS_$(echo "$name" | tr 'a-z-' 'A-Z_')"
+  train_stage "$ft" --init "$PRE" --dataset "$CORPUS" --condition "$cond" --steps "${!steps_var:-$FINETUNE_STEPS}" \
+    --batch 16 --lr 1e-4 --seed "$SEED"
   "$B" release "$ft" --out "models/small-$name.pt" --note "corpus_sha256=$CORPUS_SHA" --note "code_commit=$COMMIT" \
     --note "worktree_dirty=$DIRTY" --note "command=scripts/train-release.sh" --note "corpus_seed=$SEED" \
     --note "corpus_command=primereach corpus --sequences $SEQUENCES --seed $SEED" \
