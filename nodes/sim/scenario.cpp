@@ -263,8 +263,8 @@ class Scene {
   // The person: height drawn per recording (1.50-1.95 m, from the seed but not from rng_, so the
   // scene and its plan stay those of the seed), every bone scaled by sc_ = height / 1.75 m.
   double height_ = kRestHeightM, sc_ = 1;
-  Vec3 kRest[kBodyJoints];
-  double kThigh = 0.3801, kShin = 0.4211, kLegMax = 0.985 * (0.3801 + 0.4211);  // a leg never straightens further
+  Vec3 rest_[kBodyJoints];
+  double thigh_ = 0.3801, shin_ = 0.4211, leg_max_ = 0.985 * (0.3801 + 0.4211);  // a leg never straightens further
   std::vector<FootStep> steps_[2];  // per foot (0 left, 1 right), in time order
   Vec3 foot0_[2];
   double foot_yaw0_[2] = {0, 0};
@@ -282,11 +282,11 @@ void Scene::build() {
     std::mt19937_64 g(opt_.seed * 0x9E3779B97F4A7C15ull + 0x6865696768ull);
     height_ = 1.50 + 0.45 * std::uniform_real_distribution<double>(0, 1)(g);
     sc_ = height_ / kRestHeightM;
-    for (int j = 0; j < kBodyJoints; ++j) kRest[j] = kRest175[j] * sc_;
-    kRest[10].y() = kRest[11].y() = kRest175[10].y();  // the toes touch the ground
-    kThigh = (kRest[4] - kRest[1]).norm();
-    kShin = (kRest[7] - kRest[4]).norm();
-    kLegMax = 0.985 * (kThigh + kShin);
+    for (int j = 0; j < kBodyJoints; ++j) rest_[j] = kRest175[j] * sc_;
+    rest_[10].y() = rest_[11].y() = kRest175[10].y();  // the toes touch the ground
+    thigh_ = (rest_[4] - rest_[1]).norm();
+    shin_ = (rest_[7] - rest_[4]).norm();
+    leg_max_ = 0.985 * (thigh_ + shin_);
   }
   const int n_obj = std::max(1, opt_.objects);
   const int per_table = 6;
@@ -440,8 +440,8 @@ void Scene::build() {
   for (auto& k : tasks_) {
     const double arm = 0.5 * sc_;  // the shoulder–grasp distance a comfortable reach keeps
     auto lean_for = [&](const Vec3& stand_pt, double face, const Vec3& grasp, double& crouch) {
-      const Vec3 shoulder_rest = kRest[k.side == 0 ? 16 : 17];
-      const Vec3 spine1 = kRest[3];
+      const Vec3 shoulder_rest = rest_[k.side == 0 ? 16 : 17];
+      const Vec3 spine1 = rest_[3];
       auto shoulder_at = [&](double lean, double down) -> Vec3 {  // a Vec3: an Eigen expression would refer to `local` after it is gone
         Vec3 local = spine1 + rot_x(lean) * (shoulder_rest - spine1);
         local.y() -= down;
@@ -587,7 +587,7 @@ void Scene::build() {
 
 // Where a foot belongs under a pelvis at p facing yaw: its rest place (toe on the ground).
 void Scene::nominal_foot(int side, const Vec3& p, double yaw, Vec3& toe, double& fyaw) const {
-  const Vec3 r = kRest[side == 0 ? 10 : 11];
+  const Vec3 r = rest_[side == 0 ? 10 : 11];
   toe = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * Vec3(r.x(), 0, r.z());
   toe.y() = r.y();
   fyaw = yaw;
@@ -677,29 +677,29 @@ Scene::Legs Scene::legs(double t, const Vec3& p, double yaw) const {
     double fyaw, lift;
     foot_at(s, t, g.toe[s], fyaw, lift);
     g.toe[s].y() += lift;
-    g.hip[s] = base + r * kRest[hip];
+    g.hip[s] = base + r * rest_[hip];
     const Eigen::Matrix3d rf = rot_y(fyaw);
-    const Vec3 heel = kRest[ankle] - kRest[foot];  // toe → ankle, foot frame
+    const Vec3 heel = rest_[ankle] - rest_[foot];  // toe → ankle, foot frame
     auto ankle_at = [&](double phi) -> Vec3 { return g.toe[s] + rf * (rot_x(phi) * heel); };
     // The heel may rise the more the foot trails (up to 0.7 rad once the toe is 15 cm behind the
     // hip), as little as keeps the leg from overstretching: continuous in t.
     const double behind = -(g.toe[s] - g.hip[s]).dot(rf * Vec3::UnitZ());
     const double cap = 0.7 * smoothstep(behind / 0.15);
     double phi = 0;
-    if (cap > 0 && (g.hip[s] - ankle_at(0)).norm() > kLegMax) {
+    if (cap > 0 && (g.hip[s] - ankle_at(0)).norm() > leg_max_) {
       double lo = 0, hi = cap;
-      if ((g.hip[s] - ankle_at(hi)).norm() > kLegMax) lo = hi;
+      if ((g.hip[s] - ankle_at(hi)).norm() > leg_max_) lo = hi;
       else
         for (int it = 0; it < 30; ++it) {
           const double mid = 0.5 * (lo + hi);
-          ((g.hip[s] - ankle_at(mid)).norm() > kLegMax ? lo : hi) = mid;
+          ((g.hip[s] - ankle_at(mid)).norm() > leg_max_ ? lo : hi) = mid;
         }
       phi = hi;
     }
     g.ankle[s] = ankle_at(phi);
     const Vec3 d = g.hip[s] - g.ankle[s];
     const double hxz = std::hypot(d.x(), d.z());
-    const double v = hxz < kLegMax ? std::sqrt(kLegMax * kLegMax - hxz * hxz) : 0.0;
+    const double v = hxz < leg_max_ ? std::sqrt(leg_max_ * leg_max_ - hxz * hxz) : 0.0;
     need = std::max(need, d.y() - v);
   }
   g.drop = std::max({0.0, need, crouch_at(task_at(t), t)});  // no overstretched leg; a knee bend when reaching low
@@ -707,10 +707,10 @@ Scene::Legs Scene::legs(double t, const Vec3& p, double yaw) const {
     g.hip[s].y() -= g.drop;
     Vec3 d = g.ankle[s] - g.hip[s];
     double dist = std::max(1e-9, d.norm());
-    const double reach = std::min(dist, kThigh + kShin - 1e-6);
+    const double reach = std::min(dist, thigh_ + shin_ - 1e-6);
     const Vec3 dir = d / dist;
-    const double a = (kThigh * kThigh - kShin * kShin + reach * reach) / (2 * reach);
-    const double h = std::sqrt(std::max(0.0, kThigh * kThigh - a * a));
+    const double a = (thigh_ * thigh_ - shin_ * shin_ + reach * reach) / (2 * reach);
+    const double h = std::sqrt(std::max(0.0, thigh_ * thigh_ - a * a));
     Vec3 pole = r * Vec3::UnitZ();
     pole -= pole.dot(dir) * dir;
     if (pole.norm() < 1e-9) pole = r * Vec3::UnitZ();
@@ -870,7 +870,7 @@ Vec3 Scene::rest_wrist_world(int side, double t, double swing) const {
   Vec3 p;
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
-  Vec3 local = kRest[side == 0 ? 20 : 21];
+  Vec3 local = rest_[side == 0 ? 20 : 21];
   local.z() += swing;
   return Vec3(p.x(), 0, p.z()) + rot_y(yaw) * local;
 }
@@ -929,7 +929,7 @@ BodyPose Scene::body(double t) const {
   double yaw, walked, speed;
   pelvis(t, p, yaw, walked, speed);
   BodyPose local;
-  for (int j = 0; j < kBodyJoints; ++j) local[j] = kRest[j];
+  for (int j = 0; j < kBodyJoints; ++j) local[j] = rest_[j];
   // Legs from the step plan (set in the world below); the pelvis lowers where a leg would overstretch.
   const Legs lg = legs(t, p, yaw);
   for (int j = 0; j < kBodyJoints; ++j) local[j].y() -= lg.drop;
@@ -1028,8 +1028,8 @@ Pose Scene::cpf(double t) const {
   const double lean = lean_at(ti, t);
   const double drop = legs(t, p, yaw).drop;
   const Eigen::Matrix3d upper = rot_y(twist(t, p, yaw)) * rot_x(lean);
-  const Vec3 spine = kRest[3] - Vec3(0, drop, 0);
-  const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (spine + upper * (kRest[12] - kRest[3]));
+  const Vec3 spine = rest_[3] - Vec3(0, drop, 0);
+  const Vec3 neck = Vec3(p.x(), 0, p.z()) + rot_y(yaw) * (spine + upper * (rest_[12] - rest_[3]));
   const Vec3 eye = neck + sc_ * (Vec3(0, 0.14, 0) + rot_y(yaw) * Vec3(0, 0, 0.10));
   auto head_angles = [&](const Fixation& f, double& hy, double& hp) {
     const Vec3 d = look_point_nominal(f) - eye;
