@@ -50,7 +50,8 @@ void ProgressBar::finish(const std::string& detail) { print(total_, detail, true
 
 void ProgressBar::print(long done, const std::string& detail, bool last) {
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
-  const double rate = s > 0 ? (done - std::max(0L, start_done_)) / s : 0;
+  const long from = start_done_ < 0 ? done : start_done_;  // never updated (a resume with nothing left): no rate
+  const double rate = s > 0 ? (done - from) / s : 0;
   const double eta = rate > 0 ? (total_ - done) / rate : -1;
   const int w = 24;
   const int f = total_ > 0 ? static_cast<int>(std::clamp<long>(w * done / total_, 0, w)) : 0;
