@@ -21,17 +21,22 @@ struct Recorded {
   std::vector<GazeRay> rays;
 };
 
-// A recording with its body at 20 fps (the evaluation's rate), read back through the ADT reader.
-const Recorded& recorded(std::uint64_t seed) {
-  static std::map<std::uint64_t, Recorded> cache;
-  auto it = cache.find(seed);
-  if (it != cache.end()) return it->second;
+// A generated recording (made once per seed) with its body at 20 fps, the evaluation's rate.
+std::string recording_dir(std::uint64_t seed) {
   sim::ScenarioOptions o;
   o.duration_s = 90;
   o.objects = 8;
   o.seed = seed;
   o.body_hz = 20;
-  const std::string dir = test::scenario("body-" + std::to_string(seed), o);
+  return test::scenario("body-" + std::to_string(seed), o);
+}
+
+// That recording read back through the ADT reader.
+const Recorded& recorded(std::uint64_t seed) {
+  static std::map<std::uint64_t, Recorded> cache;
+  auto it = cache.find(seed);
+  if (it != cache.end()) return it->second;
+  const std::string dir = recording_dir(seed);
   Params p;
   p.set("path", dir);
   auto recs = open_adt(p);
@@ -199,12 +204,7 @@ TEST(ScenarioBody, EachRecordingHasItsOwnHeightWithProportionalBones) {
 TEST(ScenarioBody, EveryGraspIsReachedAndTallPeopleBendTheirKnees) {
   bool saw_tall = false, saw_short = false, saw_crouch = false;
   for (std::uint64_t seed = 20; seed < 28; ++seed) {
-    sim::ScenarioOptions o;
-    o.duration_s = 90;
-    o.objects = 8;
-    o.seed = seed;
-    o.body_hz = 20;
-    const std::string dir = test::scenario("body-" + std::to_string(seed), o);
+    const std::string dir = recording_dir(seed);
     const auto& body = recorded(seed).body;
     const BodyPose& j0 = body.front().joints;
     const double height = 1.75 * (j0[4] - j0[1]).norm() / 0.3801;
