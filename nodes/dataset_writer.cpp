@@ -15,12 +15,12 @@
 #include <sys/file.h>
 #include <unistd.h>
 
-#include "nodes/io/output_error.hpp"
 #include "nodes/io/atomic_file.hpp"
 #include "nodes/io/csv.hpp"
 #include "nodes/feature_encoder.hpp"
 #include "nodes/io/json_stream.hpp"
 #include "nodes/io/npy.hpp"
+#include "nodes/io/output_error.hpp"
 #include "nodes/io/sorted_merge.hpp"
 
 namespace fs = std::filesystem;

@@ -211,7 +211,8 @@ void LiveSource::run() {
 void LiveSource::count_malformed(const std::string& stream, const std::string& kind, const std::string& what,
                                  long long seq) {
   Counts* c = &unidentified_;
-  if (!stream.empty() && known_stream(stream)) {
+  if (!stream.empty()) {
+    if (!known_stream(stream)) return;  // counted there, once, as too_many_streams
     StreamState& st = streams_[stream];
     c = st.session.open ? &st.session.counts : &st.closed;
   }

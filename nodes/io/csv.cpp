@@ -186,6 +186,10 @@ namespace {
 // held whole. CsvReader skips it with a DataError naming its line; CsvChunker keeps only its first
 // kMaxCsvLineBytes, so its row is reported as malformed at its line.
 constexpr std::size_t kMaxCsvLineBytes = std::size_t{16} << 20;  // 16 MiB
+
+DataError line_over_limit(const std::string& where) {
+  return DataError(where, fmt::format("a line over {} MiB; skipped", kMaxCsvLineBytes >> 20));
+}
 }  // namespace
 
 bool CsvReader::read_line(std::string_view& line) {
@@ -200,7 +204,7 @@ bool CsvReader::read_line(std::string_view& line) {
         if (carry_.size() + len > kMaxCsvLineBytes) {
           begin_ += len + 1;
           carry_.clear();
-          throw DataError(where(), fmt::format("a line over {} MiB; skipped", kMaxCsvLineBytes >> 20));
+          throw line_over_limit(where());
         }
         if (carry_.empty()) {
           line = std::string_view(start, len);
@@ -220,7 +224,7 @@ bool CsvReader::read_line(std::string_view& line) {
       ++line_;  // last line without a newline
       if (carry_.size() > kMaxCsvLineBytes) {
         carry_.clear();
-        throw DataError(where(), fmt::format("a line over {} MiB; skipped", kMaxCsvLineBytes >> 20));
+        throw line_over_limit(where());
       }
       line = carry_;
       if (!line.empty() && line.back() == '\r') line.remove_suffix(1);

@@ -229,7 +229,11 @@ class Scene {
   Vec3 look_point_nominal(const Fixation& f) const;
   double lean_at(int task, double t) const;
   double crouch_at(int task, double t) const;
-  double reach_blend(int task, double t, double at1, double at2) const;
+  double reach_blend(const Task& k, double t, double at1, double at2) const;
+  // Where the body stands beside a spot facing face_yaw, so that the hand `side` is in front of it.
+  Vec3 side_offset(double face_yaw, int side) const {
+    return Vec3(std::cos(face_yaw), 0, -std::sin(face_yaw)) * (side == 0 ? -0.15 : 0.15) * sc_;
+  }
   Vec3 carry_base(const Task& k, double t) const;
   // Walking gait: footsteps planned once from the pelvis path (plan_steps); a foot rests exactly
   // where it was planted until its next swing.
@@ -374,8 +378,8 @@ void Scene::build() {
     const Spot& a = spots_[k.from_spot];
     const Spot& b = spots_[k.to_spot];
     // Stand a little to the side of the spot so the reaching hand is in front of the object.
-    const Vec3 side_a = Vec3(std::cos(a.face_yaw), 0, -std::sin(a.face_yaw)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
-    const Vec3 side_b = Vec3(std::cos(b.face_yaw), 0, -std::sin(b.face_yaw)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_a = side_offset(a.face_yaw, k.side);
+    const Vec3 side_b = side_offset(b.face_yaw, k.side);
     const Vec3 s1 = a.stand + side_a, s2 = b.stand + side_b;
     k.T0 = t;
     k.T1 = t + uniform(0.8, 2.0);
@@ -466,8 +470,8 @@ void Scene::build() {
       return hi;
     };
     const ObjectSpec& o = objects_[k.object];
-    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
-    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_a = side_offset(k.yaw_face1, k.side);
+    const Vec3 side_b = side_offset(k.yaw_face2, k.side);
     k.lean1 = lean_for(spots_[k.from_spot].stand + side_a, k.face1, k.P0.t + grip_offset(o), k.crouch1);
     k.lean2 = lean_for(spots_[k.to_spot].stand + side_b, k.face2, k.P1.t + grip_offset(o), k.crouch2);
   }
@@ -737,16 +741,16 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
   }
   if (ti <= -2) {
     const Task& k = tasks_[-2 - ti];
-    const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_b = side_offset(k.yaw_face2, k.side);
     p = spots_[k.to_spot].stand + side_b;
     yaw = k.face2;
-    const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+    const Vec3 side_a = side_offset(k.yaw_face1, k.side);
     walked = k.dist_before + (spots_[k.from_spot].stand + side_a - k.stand0).norm() + (p - (spots_[k.from_spot].stand + side_a)).norm();
     return;
   }
   const Task& k = tasks_[ti];
-  const Vec3 side_a = Vec3(std::cos(k.yaw_face1), 0, -std::sin(k.yaw_face1)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
-  const Vec3 side_b = Vec3(std::cos(k.yaw_face2), 0, -std::sin(k.yaw_face2)) * (k.side == 0 ? -0.15 : 0.15) * sc_;
+  const Vec3 side_a = side_offset(k.yaw_face1, k.side);
+  const Vec3 side_b = side_offset(k.yaw_face2, k.side);
   const Vec3 s1 = spots_[k.from_spot].stand + side_a, s2 = spots_[k.to_spot].stand + side_b;
   auto walk = [&](const Vec3& a, const Vec3& b, double ta, double tb, double y0, double yw, double yf, double base) {
     const double u = (t - ta) / (tb - ta);
@@ -790,9 +794,7 @@ void Scene::pelvis(double t, Vec3& p, double& yaw, double& walked, double& speed
 
 // How far into each reach the body is at t: 0 standing, 1 at the grasp (first reach) or the place
 // (second), blended smoothly in and out.
-double Scene::reach_blend(int ti, double t, double at1, double at2) const {
-  if (ti < 0) return 0;
-  const Task& k = tasks_[ti];
+double Scene::reach_blend(const Task& k, double t, double at1, double at2) const {
   if (t < k.T2) return 0;
   if (t < k.T3) return at1 * smoothstep((t - k.T2) / (k.T3 - k.T2));
   if (t < k.T4) return at1;
@@ -806,11 +808,11 @@ double Scene::reach_blend(int ti, double t, double at1, double at2) const {
 }
 
 double Scene::lean_at(int ti, double t) const {
-  return ti < 0 ? 0 : reach_blend(ti, t, tasks_[ti].lean1, tasks_[ti].lean2);
+  return ti < 0 ? 0 : reach_blend(tasks_[ti], t, tasks_[ti].lean1, tasks_[ti].lean2);
 }
 
 double Scene::crouch_at(int ti, double t) const {
-  return ti < 0 ? 0 : reach_blend(ti, t, tasks_[ti].crouch1, tasks_[ti].crouch2);
+  return ti < 0 ? 0 : reach_blend(tasks_[ti], t, tasks_[ti].crouch1, tasks_[ti].crouch2);
 }
 
 // Where the carried object's base is while walking: in front of the body, on the hand's side.
