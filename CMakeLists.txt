@@ -12,6 +12,16 @@ set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
 option(PR_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(PR_BUILD_BENCHMARKS "Build Google Benchmark programs" ON)
 option(PR_BUILD_EXAMPLES "Build the examples" ON)
+# The libFuzzer harnesses (fuzz/, scripts/fuzz.sh): a clang build of the parsers alone, every
+# library instrumented for coverage and checked by ASan+UBSan; no libtorch, no tool, no tests.
+option(PR_FUZZ "Build only the fuzz harnesses (clang)" OFF)
+if(PR_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PR_FUZZ needs clang (libFuzzer): CXX=clang++ cmake -DPR_FUZZ=ON ...")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(TBB REQUIRED)
 find_package(cppzmq REQUIRED)
@@ -21,11 +31,16 @@ find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
-find_package(Torch REQUIRED)
+if(NOT PR_FUZZ)
+  find_package(Torch REQUIRED)
+endif()
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 of datasets in evaluation results
 
-add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-restrict)
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-restrict)
+endif()
 
 # messages/: plain data types and their msgpack codec.
 file(GLOB PR_MESSAGES_SRC CONFIGURE_DEPENDS messages/*.cpp)
@@ -38,7 +53,7 @@ target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdl
 # The generator node needs libtorch, so it is built here rather than with the other nodes.
 file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
 list(APPEND PR_MODEL_SRC ${CMAKE_CURRENT_SOURCE_DIR}/nodes/generator.cpp)
-if(PR_MODEL_SRC)
+if(PR_MODEL_SRC AND NOT PR_FUZZ)
   add_library(pr_model STATIC ${PR_MODEL_SRC})
   target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES})
 endif()
@@ -53,6 +68,11 @@ target_link_libraries(pr_nodes PUBLIC pr_messages cppzmq nlohmann_json::nlohmann
 file(GLOB PR_GRAPHS_SRC CONFIGURE_DEPENDS graphs/*.cpp)
 add_library(pr_graphs STATIC ${PR_GRAPHS_SRC})
 target_link_libraries(pr_graphs PUBLIC pr_nodes TBB::tbb)
+
+if(PR_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
 
 # viewer/: the viewer page and the stick-figure renderer (cairo, FFmpeg, the bundled front-end).
 add_subdirectory(viewer)

@@ -1,5 +1,6 @@
 #include "messages/codec.hpp"
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <fmt/format.h>
@@ -620,8 +621,11 @@ bool known_type(std::uint16_t t) {
 msgpack::object_handle unpack_checked(std::string_view bytes, std::size_t max_bytes, const char* what) {
   if (bytes.empty()) fail(fmt::format("{} is empty", what));
   if (bytes.size() > max_bytes) fail(fmt::format("{} is {} bytes, over the limit of {}", what, bytes.size(), max_bytes));
-  // Bounds on containers stop a few corrupt bytes from asking for huge allocations.
-  msgpack::unpack_limit limit(1u << 20, 1u << 12, 1u << 24, max_bytes, 0, 16);
+  // Bounds on containers stop a few corrupt bytes from asking for huge allocations: msgpack
+  // allocates an array's or map's elements when it reads the count, before the elements, and
+  // every element takes at least one byte (a pair two), so no count may exceed what the bytes hold.
+  const auto n = static_cast<std::uint32_t>(std::min<std::size_t>(bytes.size(), 1u << 20));
+  msgpack::unpack_limit limit(n, std::min<std::uint32_t>(n / 2, 1u << 12), 1u << 24, max_bytes, 0, 16);
   std::size_t off = 0;
   msgpack::object_handle oh;
   try {

@@ -58,6 +58,17 @@ json read_json(const std::string& path) {
   }
 }
 
+/// Runs f on a parsed file; a value of the wrong type in it (a number where a name belongs) is a
+/// DataError naming the file, not nlohmann's bare type_error (which escaped before: fuzz/adt_fuzz).
+template <class F>
+auto with_json_types(const std::string& path, F&& f) {
+  try {
+    return f();
+  } catch (const json::exception& e) {
+    throw DataError(path, fmt::format("unexpected JSON content: {}", e.what()));
+  }
+}
+
 /// Body frames of an ADT Skeleton_*.json, streamed: the array is cut into runs of frames
 /// (serial), each run parsed on any thread, then ordered.
 class SkeletonSource : public ParallelSource {
@@ -143,18 +154,20 @@ void read_objects(const fs::path& dir, Recording& rec) {
   if (fs::exists(inst_path)) {
     json inst = read_json(inst_path);
     if (!inst.is_object()) throw DataError(inst_path, "expected an object of instances");
-    for (const auto& [uid_s, o] : inst.items()) {
-      if (!o.is_object()) continue;
-      if (o.value("instance_type", "object") != "object") continue;  // the human
-      ObjectInfo info;
-      std::uint64_t uid = 0;
-      if (!parse_uint64(uid_s, uid)) throw DataError(inst_path, fmt::format("instance key '{}' is not a uid", uid_s));
-      info.uid = uid;
-      info.name = o.value("instance_name", uid_s);
-      info.category = o.value("category", "");
-      info.is_dynamic = o.value("motion_type", "static") == "dynamic";
-      objects[uid] = info;
-    }
+    with_json_types(inst_path, [&] {
+      for (const auto& [uid_s, o] : inst.items()) {
+        if (!o.is_object()) continue;
+        if (o.value("instance_type", "object") != "object") continue;  // the human
+        ObjectInfo info;
+        std::uint64_t uid = 0;
+        if (!parse_uint64(uid_s, uid)) throw DataError(inst_path, fmt::format("instance key '{}' is not a uid", uid_s));
+        info.uid = uid;
+        info.name = o.value("instance_name", uid_s);
+        info.category = o.value("category", "");
+        info.is_dynamic = o.value("motion_type", "static") == "dynamic";
+        objects[uid] = info;
+      }
+    });
   }
   const std::string box_path = (dir / "3d_bounding_box.csv").string();
   if (fs::exists(box_path)) {
@@ -186,11 +199,13 @@ std::string skeleton_file(const fs::path& dir) {
   const auto assoc = dir / "skeleton_aria_association.json";
   if (fs::exists(assoc)) {
     json a = read_json(assoc.string());
-    if (a.contains("SkeletonMetadata") && a["SkeletonMetadata"].is_array() && !a["SkeletonMetadata"].empty()) {
-      std::string name = a["SkeletonMetadata"][0].value("SkeletonName", "");
-      for (const auto& f : {name + ".json", "Skeleton_" + name + ".json"})
-        if (!name.empty() && fs::exists(dir / f)) return (dir / f).string();
-    }
+    const std::string name = with_json_types(assoc.string(), [&] {
+      const bool listed = a.is_object() && a.contains("SkeletonMetadata") && a["SkeletonMetadata"].is_array() &&
+                          !a["SkeletonMetadata"].empty();
+      return listed ? a["SkeletonMetadata"][0].value("SkeletonName", "") : std::string();
+    });
+    for (const auto& f : {name + ".json", "Skeleton_" + name + ".json"})
+      if (!name.empty() && fs::exists(dir / f)) return (dir / f).string();
   }
   std::vector<std::string> found;
   for (const auto& e : fs::directory_iterator(dir)) {
@@ -218,8 +233,10 @@ std::vector<Recording> open_adt(const Params& p) {
     Recording rec;
     std::string dataset = "adt";
     if (fs::exists(dir / "metadata.json")) {
-      json m = read_json((dir / "metadata.json").string());
-      if (m.value("dataset_name", "").rfind("primereach", 0) == 0) dataset = "generated";
+      const std::string meta = (dir / "metadata.json").string();
+      json m = read_json(meta);
+      if (!m.is_object()) throw DataError(meta, "expected a JSON object");
+      if (with_json_types(meta, [&] { return m.value("dataset_name", ""); }).rfind("primereach", 0) == 0) dataset = "generated";
     }
     rec.info.dataset = dataset_opt.empty() ? dataset : dataset_opt;
     rec.info.recording = recording_name(dir);

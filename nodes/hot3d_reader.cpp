@@ -60,7 +60,7 @@ TimeNs estimate_timecode_offset(const std::string& headset_csv, const std::strin
       d += 0.1 * q.angularDistance(ref.q);  // 0.1 m per radian
       if (d < best) {
         best = d;
-        best_t = cl.integer(cts) * 1000;
+        best_t = us_to_ns(cl.row(), cts);
       }
     } catch (const DataError&) {
       continue;  // bad rows are reported when the file is read for real

@@ -156,11 +156,19 @@ std::vector<std::string> read_csv_header(std::FILE* f, const std::string& path, 
 
 // ------------------------------------------------------------------------------------ CsvReader
 
-CsvReader::CsvReader(std::string path) : path_(std::move(path)), buf_(1 << 20), row_(&path_, &header_) {
+// The buffer starts small and grows to 1 MiB once a read fills it: most files a reader opens are
+// small, and zeroing 1 MiB per file was most of the time spent on them (fuzz/csv_fuzz showed it).
+CsvReader::CsvReader(std::string path) : path_(std::move(path)), buf_(64 << 10), row_(&path_, &header_) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
   std::string rest;
-  header_ = read_csv_header(file_, path_, rest, line_);
+  try {
+    header_ = read_csv_header(file_, path_, rest, line_);
+  } catch (...) {
+    std::fclose(file_);  // no destructor runs after a throwing constructor (fuzz/csv_fuzz found the leak)
+    file_ = nullptr;
+    throw;
+  }
   carry_.clear();
   // Put what was read past the header back in front of the buffer.
   if (rest.size() > buf_.size()) buf_.resize(rest.size());
@@ -230,7 +238,7 @@ bool CsvReader::read_line(std::string_view& line) {
       if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
       return true;
     }
-    if (buf_.size() < (1u << 20)) buf_.resize(1 << 20);
+    if (end_ == buf_.size() && buf_.size() < (1u << 20)) buf_.resize(1 << 20);  // the last read filled it
     std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
     if (n == 0) {
       if (std::ferror(file_)) throw DataError(where(), fmt::format("read error ({})", std::strerror(errno)));
@@ -255,7 +263,13 @@ bool CsvReader::next() {
 CsvChunker::CsvChunker(std::string path, std::size_t chunk_bytes) : path_(std::move(path)), chunk_bytes_(chunk_bytes) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
-  header_ = read_csv_header(file_, path_, carry_, header_lines_);
+  try {
+    header_ = read_csv_header(file_, path_, carry_, header_lines_);
+  } catch (...) {
+    std::fclose(file_);
+    file_ = nullptr;
+    throw;
+  }
 }
 
 CsvChunker::~CsvChunker() {
@@ -277,8 +291,12 @@ bool CsvChunker::next(std::string& text, bool& at_end) {
   for (;;) {
     const std::size_t old = text.size();
     if (!eof_) {
-      text.resize(old + chunk_bytes_);
-      const std::size_t n = std::fread(text.data() + old, 1, chunk_bytes_, file_);
+      // Reads grow with what has been read (64 KiB, then up to chunk_bytes_): zeroing a whole
+      // chunk for a small file was most of the time spent on it (fuzz/hot3d_fuzz showed it).
+      const long at = std::ftell(file_);
+      const std::size_t want = std::min(chunk_bytes_, std::max<std::size_t>(64 << 10, at > 0 ? static_cast<std::size_t>(at) : 0));
+      text.resize(old + want);
+      const std::size_t n = std::fread(text.data() + old, 1, want, file_);
       text.resize(old + n);
       if (n == 0) {
         if (std::ferror(file_)) throw DataError(path_, fmt::format("read error ({})", std::strerror(errno)));

@@ -27,6 +27,18 @@ JsonArrayStream::JsonArrayStream(std::string path, std::string key)
     : path_(std::move(path)), key_(std::move(key)) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
+  // A constructor that throws runs no destructor: close the file here (every damaged file leaked
+  // an open FILE before; fuzz/json_fuzz found it).
+  try {
+    find_array();
+  } catch (...) {
+    std::fclose(file_);
+    file_ = nullptr;
+    throw;
+  }
+}
+
+void JsonArrayStream::find_array() {
   skip_ws();
   if (get() != '{') throw DataError(fmt::format("{}:{}", path_, line_), "expected a JSON object");
   prefix_ = "{";
@@ -60,15 +72,20 @@ JsonArrayStream::~JsonArrayStream() {
   if (file_) std::fclose(file_);
 }
 
+// Reads the next block. Blocks start at 64 KiB and grow to 1 MiB once a read fills one: most
+// files are small, and zeroing 1 MiB per file was most of the time spent on them (fuzz/json_fuzz).
+std::size_t JsonArrayStream::refill() {
+  buf_.resize(block_);
+  const std::size_t n = std::fread(buf_.data(), 1, block_, file_);
+  if (n == block_ && block_ < (std::size_t{1} << 20)) block_ *= 4;
+  buf_.resize(n);
+  pos_ = 0;
+  return n;
+}
+
 int JsonArrayStream::get() {
   if (pending_ >= 0) { int c = pending_; pending_ = -1; return c; }
-  if (pos_ >= buf_.size()) {
-    buf_.resize(1 << 20);
-    std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
-    buf_.resize(n);
-    pos_ = 0;
-    if (n == 0) return EOF;
-  }
+  if (pos_ >= buf_.size() && refill() == 0) return EOF;
   char c = buf_[pos_++];
   if (c == '\n') ++line_;
   return static_cast<unsigned char>(c);
@@ -114,13 +131,7 @@ void JsonArrayStream::read_value(std::string* out) {
     else if (c == '\n') ++line_;
   }
   for (;;) {
-    if (pos_ >= buf_.size()) {
-      buf_.resize(1 << 20);
-      std::size_t n = std::fread(buf_.data(), 1, buf_.size(), file_);
-      buf_.resize(n);
-      pos_ = 0;
-      if (n == 0) truncated(depth > 0 || in_string ? "a value" : "the top-level object");
-    }
+    if (pos_ >= buf_.size() && refill() == 0) truncated(depth > 0 || in_string ? "a value" : "the top-level object");
     const char* p = buf_.data() + pos_;
     const char* end = buf_.data() + buf_.size();
     const char* start = p;

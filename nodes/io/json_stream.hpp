@@ -34,7 +34,9 @@ class JsonArrayStream {
   const std::string& prefix_text() const { return prefix_; }
 
  private:
+  void find_array();  // reads up to the array under key_ (the constructor's work)
   int get();
+  std::size_t refill();  // the next block into buf_ (0 at the end of the file)
   [[noreturn]] void truncated(const char* inside);
   void skip_ws();
   void read_value(std::string* out);  // copies the value's text into out (if non-null)
@@ -43,6 +45,7 @@ class JsonArrayStream {
   std::FILE* file_ = nullptr;
   std::string buf_;
   std::size_t pos_ = 0;
+  std::size_t block_ = std::size_t{64} << 10;
   std::size_t line_ = 1;
   bool done_ = false;
   std::size_t elements_ = 0;  // handed out so far

@@ -127,7 +127,7 @@ NpyArray decode_npy(const std::string& bytes, const std::string& name) {
   if (item == 4) {
     for (std::size_t i = 0; i < n; ++i) { float f; std::memcpy(&f, p + 4 * i, 4); a.data[i] = f; }
   } else {
-    std::memcpy(a.data.data(), p, n * 8);
+    if (n) std::memcpy(a.data.data(), p, n * 8);  // an empty array has no buffer (memcpy from null is UB)
   }
   return a;
 }

@@ -1,5 +1,6 @@
 #include "nodes/live/protocol.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
 #include <msgpack.hpp>
@@ -449,7 +450,12 @@ Message decode(std::string_view bytes) {
   msgpack::object_handle oh;
   std::size_t offset = 0;
   try {
-    oh = msgpack::unpack(bytes.data(), bytes.size(), offset);
+    // msgpack allocates an array's or map's elements when it reads the count, before the elements
+    // arrive: 5 bytes could ask for 64 GiB (found by fuzz/live_protocol_fuzz). Every element takes
+    // at least one byte and a map pair two, so no count may exceed what the message holds.
+    const auto n = static_cast<std::uint32_t>(std::min<std::size_t>(bytes.size(), 0xffffffffu));
+    const msgpack::unpack_limit limit(n, n / 2, n, n, n, 32);
+    oh = msgpack::unpack(bytes.data(), bytes.size(), offset, nullptr, nullptr, limit);
   } catch (const std::exception& e) {
     throw Malformed("not_msgpack", fmt::format("not msgpack ({})", e.what()));
   }

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fmt/format.h>
+#include <limits>
 
 #include "nodes/algo/aria.hpp"
 
@@ -15,11 +16,17 @@ Quat read_quat(const CsvRow& csv, int w, int x, int y, int z) {
   return q;
 }
 
+// A timestamp beyond ±292 years of ns is damage, not time (the product overflowed: fuzz/mps_fuzz).
+TimeNs us_to_ns(const CsvRow& c, int col) {
+  const std::int64_t us = c.integer(col);
+  constexpr std::int64_t kMaxUs = std::numeric_limits<std::int64_t>::max() / 1000;
+  if (us > kMaxUs || us < -kMaxUs) throw DataError(c.where(), fmt::format("timestamp {} µs is out of range", us));
+  return static_cast<TimeNs>(us) * 1000;
+}
+
 namespace {
 
 Vec3 read_vec3(const CsvRow& csv, int x, int y, int z) { return {csv.real(x), csv.real(y), csv.real(z)}; }
-
-TimeNs us_to_ns(std::int64_t us) { return static_cast<TimeNs>(us) * 1000; }
 
 }  // namespace
 
@@ -30,7 +37,7 @@ std::unique_ptr<Source> open_closed_loop_trajectory(const std::string& path) {
   int qx = csv->require("qx_world_device"), qy = csv->require("qy_world_device"), qz = csv->require("qz_world_device"),
       qw = csv->require("qw_world_device");
   auto parse = [=](const CsvRow& c, PoseSample& s) {
-    s.t = us_to_ns(c.integer(ts));
+    s.t = us_to_ns(c, ts);
     s.world_T_device.t = read_vec3(c, tx, ty, tz);
     s.world_T_device.q = read_quat(c, qw, qx, qy, qz);
     return true;
@@ -51,7 +58,7 @@ std::unique_ptr<Source> open_eye_gaze(const std::string& path, std::string* sche
   else throw DataError(path + ":1", "eye gaze header has neither yaw_rads_cpf nor left/right_yaw_rads_cpf");
   if (schema) *schema = kind;
   auto parse = [=](const CsvRow& c, GazeSample& s) {
-    s.t = us_to_ns(c.integer(ts));
+    s.t = us_to_ns(c, ts);
     double y = yaw >= 0 ? c.real(yaw) : aria::combined_yaw(c.real(lyaw), c.real(ryaw));
     double p = c.real(pitch);
     if (std::abs(y) >= M_PI / 2 || std::abs(p) >= M_PI / 2)
@@ -75,7 +82,7 @@ std::unique_ptr<Source> open_wrist_and_palm(const std::string& path) {
   };
   auto lw = cols("left", "wrist"), lp = cols("left", "palm"), rw = cols("right", "wrist"), rp = cols("right", "palm");
   auto parse = [=](const CsvRow& c, HandSample& s) {
-    s.t = us_to_ns(c.integer(ts));
+    s.t = us_to_ns(c, ts);
     s.in_device_frame = true;
     s.left_wrist = read_vec3(c, lw[0], lw[1], lw[2]);
     s.left_palm = read_vec3(c, lp[0], lp[1], lp[2]);

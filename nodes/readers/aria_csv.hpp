@@ -26,5 +26,7 @@ std::unique_ptr<Source> open_object_schema_trajectory(const std::string& path, T
 
 /// Reads a unit quaternion, normalising it; throws DataError if it is far from unit length.
 Quat read_quat(const CsvRow& csv, int w, int x, int y, int z);
+/// A microsecond timestamp column as ns; DataError if ×1000 would overflow (damage, not time).
+TimeNs us_to_ns(const CsvRow& csv, int col);
 
 }  // namespace pr

@@ -931,6 +931,20 @@ TEST(CodecHostile, WrongFieldTypes) {
   }
 }
 
+// msgpack allocates an array's elements when it reads the count: a 5-byte header claiming
+// 524,288 elements (under the old flat limit of 2^20) allocated 8 MB before failing. No count may
+// exceed the bytes there are (the live protocol's 64 GiB case, found by fuzzing, was the same).
+TEST(CodecHostile, ACountLargerThanTheBytesIsRefusedBeforeAnyAllocation) {
+  for (const std::string& bytes : {std::string("\xdd\x00\x08\x00\x00", 5), std::string("\xdf\x00\x00\x10\x00", 5)}) {
+    try {
+      decode_header(bytes);
+      ADD_FAILURE() << "decoded";
+    } catch (const DecodeError& e) {
+      EXPECT_NE(std::string(e.what()).find("size overflow"), std::string::npos) << e.what();
+    }
+  }
+}
+
 // Header fields of the wrong type or range; these fail before stream/seq are known.
 TEST(CodecHostile, BadHeaders) {
   auto hdr = [](const std::function<void(Mp&)>& f) {

@@ -432,6 +432,20 @@ TEST(Csv, LineNumbersAcrossEverything) {
   EXPECT_EQ(bi, bad.size());
 }
 
+// Found by fuzz/csv_fuzz: a file without a header line threw from the constructors, which run no
+// destructor, so every such file stayed open (a FILE and a descriptor each).
+TEST(Csv, AFileRefusedWhileOpeningIsClosed) {
+  const auto open_files = [] {
+    return std::distance(std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{});
+  };
+  const auto empty = csv_file("no_header.csv", "\n\n");
+  const auto before = open_files();
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_THROW(CsvReader r(empty), DataError);
+    EXPECT_THROW(CsvChunker c(empty), DataError);
+  }
+  EXPECT_EQ(open_files(), before);
+}
 
 // A line over 16 MiB (a damaged file with its newlines gone, a field of megabytes) is not held
 // whole: the row reader skips it naming its line and goes on; the chunker keeps only its first

@@ -557,6 +557,22 @@ TEST(JsonCursor, MalformedTextIsDataError) {
 }
 
 
+// Found by fuzz/json_fuzz: a file whose top level was damaged threw from the constructor, which
+// runs no destructor, so every such file stayed open (a FILE and a descriptor each).
+TEST(JsonArrayStream, AFileRefusedWhileOpeningIsClosed) {
+  const auto open_files = [] {
+    return std::distance(std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{});
+  };
+  const auto bad = json_file("bad_top.json", "{\"frames\" [1]}");
+  const auto truncated = json_file("truncated_top.json", "{\"other\": 1, \"fra");
+  const auto before = open_files();
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_THROW(JsonArrayStream(bad, "frames"), DataError);
+    EXPECT_THROW(JsonArrayStream(truncated, "frames"), DataError);
+  }
+  EXPECT_EQ(open_files(), before);
+}
+
 // Limits: nesting beyond kMaxJsonDepth, or one element over kMaxJsonElementBytes (a stray quote
 // that turns the rest of a large file into one string), is named with the element's line, and the
 // stream ends there instead of holding the file in memory.

@@ -199,6 +199,29 @@ TEST(LiveProtocol, EachMalformedKindIsRecognised) {
   }
 }
 
+// Found by fuzz/live_protocol_fuzz: an array count of 2^32 − 1 in a 5-byte message made msgpack
+// allocate 64 GiB for the elements before reading them (an out-of-memory abort under ASan). Now
+// no count may exceed what the message's bytes can hold: refused as not_msgpack, nothing allocated.
+TEST(LiveProtocol, ACountLargerThanTheMessageIsRefusedBeforeAnyAllocation) {
+  const std::string huge_array("\xdd\xff\xff\xff\xff", 5);
+  const std::string huge_map("\xdf\xff\xff\xff\xff", 5);
+  for (const auto& bytes : {huge_array, huge_map}) {
+    try {
+      decode(bytes);
+      ADD_FAILURE() << "decoded";
+    } catch (const Malformed& m) {
+      EXPECT_EQ(m.kind, "not_msgpack");
+      EXPECT_NE(std::string(m.what()).find("size overflow"), std::string::npos) << m.what();
+    }
+  }
+  // A message nested in a valid map: the inner column's count is checked too.
+  Raw r;
+  r.pk.pack_map(1);
+  r.str("t_ns");
+  std::string bytes = r.bytes() + std::string("\xdd\x00\x10\x00\x00", 5);  // 1 M elements, none there
+  EXPECT_EQ(kind_of(bytes), "not_msgpack");
+}
+
 TEST(LiveProtocol, PosesMustBeRigid) {
   Raw r;
   r.pk.pack_map(6);

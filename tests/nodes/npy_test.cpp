@@ -166,6 +166,15 @@ TEST(Npy, EmptyArrayRoundTrip) {
   EXPECT_EQ(a.size(), 0u);
 }
 
+// Found by fuzz/npy_fuzz (UBSan): an empty float64 array copied its data from a null buffer.
+TEST(Npy, EmptyF64ArrayRoundTrip) {
+  const std::string dir = test::temp_dir("npy_empty_f64");
+  write_npy_f64(dir + "/e.npy", {0, 263}, nullptr);
+  NpyArray a = read_npy(dir + "/e.npy");
+  EXPECT_EQ(a.shape, (std::vector<std::size_t>{0, 263}));
+  EXPECT_TRUE(a.data.empty());
+}
+
 // ================================================================== real numpy files
 
 // Files written by numpy itself: shape and dtype as stored, finite values, and the encoder reproduces

@@ -1,0 +1,10 @@
+# One libFuzzer executable per harness: fuzz/<name>_fuzz.cpp -> <name>_fuzz (scripts/fuzz.sh).
+file(GLOB PR_FUZZERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cpp)
+foreach(src ${PR_FUZZERS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE PR_FUZZ_TEMPLATES="${CMAKE_CURRENT_SOURCE_DIR}/templates")
+  target_link_libraries(${name} PRIVATE pr_graphs)
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+endforeach()

@@ -1,0 +1,9 @@
+// adt_reader on a small recording (fuzz/templates/adt) with one of its files replaced by the input.
+#include "fuzz/fuzz_util.hpp"
+#include "nodes/adt_reader.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  static pr::fuzz::FolderCase folder("adt");
+  folder.run(data, size, [](const pr::Params& p) { return pr::open_adt(p); });
+  return 0;
+}

@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Coverage-guided fuzzing of every parser of outside input (docs/reliability.md):
+#
+#   scripts/fuzz.sh [SECONDS] [HARNESS...]      each harness for SECONDS (default 60)
+#   FUZZ_RUNS=10000000 scripts/fuzz.sh 0 csv    a fixed number of executions instead of a time
+#
+# Builds build-fuzz/ with clang (-DPR_FUZZ=ON: libFuzzer + ASan + UBSan on the parsers; no
+# libtorch), then runs each harness fuzz/<name>_fuzz.cpp from its committed seeds
+# (fuzz/corpus/<name>) into a working corpus (build-fuzz/corpus/<name>, kept between runs), and
+# prints one row per harness: executions, executions per second, coverage (edges, features),
+# corpus size, findings. Inputs that crash, hang (-timeout), leak or run out of memory
+# (-rss_limit_mb) are saved under build-fuzz/findings/; the script then exits 1. A finding
+# becomes a regression test (tests/...) and its input a seed.
+#
+# Environment: FUZZ_JOBS (harnesses run side by side, default 1), FUZZ_TIMEOUT (s per input, 10),
+# FUZZ_RSS_MB (2048), FUZZ_MAX_LEN (bytes per input, 65536), BUILD (build-fuzz).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SECONDS_EACH=${1:-60}
+shift || true
+BUILD=${BUILD:-build-fuzz}
+JOBS=${FUZZ_JOBS:-1}
+log() { echo "fuzz: $*" >&2; }
+
+command -v clang++ >/dev/null || { log "clang++ is missing (scripts/install-deps.sh installs clang and libclang-rt-14-dev)"; exit 2; }
+if [ ! -f "$BUILD/CMakeCache.txt" ]; then
+  CC=clang CXX=clang++ cmake -S . -B "$BUILD" -DPR_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo >&2
+fi
+cmake --build "$BUILD" -j"$(nproc)" >&2
+
+HARNESSES=("$@")
+if [ ${#HARNESSES[@]} -eq 0 ]; then
+  for f in fuzz/*_fuzz.cpp; do
+    n=$(basename "$f" .cpp)
+    HARNESSES+=("${n%_fuzz}")
+  done
+fi
+
+mkdir -p "$BUILD/findings" "$BUILD/logs"
+run_one() {
+  local name=$1 corpus="$BUILD/corpus/$1" logf="$BUILD/logs/$1.log"
+  mkdir -p "$corpus"
+  cp -n fuzz/corpus/"$name"/* "$corpus"/ 2>/dev/null || true
+  local limit=(-max_total_time="$SECONDS_EACH")
+  [ -n "${FUZZ_RUNS:-}" ] && limit=(-runs="$FUZZ_RUNS")
+  # Leaks are checked at exit of each input (detect_leaks); UBSan findings abort.
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+    "$BUILD/fuzz/${name}_fuzz" "${limit[@]}" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
+    -max_len="${FUZZ_MAX_LEN:-65536}" -print_final_stats=1 -artifact_prefix="$BUILD/findings/$name-" \
+    "$corpus" >"$logf" 2>&1
+}
+
+pids=()
+status=0
+for name in "${HARNESSES[@]}"; do
+  [ -x "$BUILD/fuzz/${name}_fuzz" ] || { log "no harness $name (fuzz/${name}_fuzz.cpp)"; exit 2; }
+  log "$name: ${FUZZ_RUNS:+$FUZZ_RUNS runs}${FUZZ_RUNS:-${SECONDS_EACH} s}"
+  run_one "$name" &
+  pids+=($!)
+  if [ ${#pids[@]} -ge "$JOBS" ]; then
+    wait "${pids[0]}" || status=1
+    pids=("${pids[@]:1}")
+  fi
+done
+for p in "${pids[@]}"; do wait "$p" || status=1; done
+
+printf '%-14s %12s %9s %7s %7s %7s %8s\n' harness executions exec/s edges features corpus findings
+for name in "${HARNESSES[@]}"; do
+  logf="$BUILD/logs/$name.log"
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$logf" | tail -1)
+  rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$logf" | tail -1)
+  cov=$(grep -o 'cov: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
+  ft=$(grep -o 'ft: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
+  files=$(find "$BUILD/corpus/$name" -type f | wc -l)
+  found=$(find "$BUILD/findings" -name "$name-*" -type f | wc -l)
+  printf '%-14s %12s %9s %7s %7s %7s %8s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" "$files" "$found"
+  [ "$found" -eq 0 ] || status=1
+done
+[ $status -eq 0 ] || log "findings (or a harness that failed): see $BUILD/findings and $BUILD/logs"
+exit $status
