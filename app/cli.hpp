@@ -42,6 +42,7 @@ void add_shard_commands(CLI::App& app, int& rc);  // shards, merge (app/shard_cm
 void add_view(CLI::App& app, int& rc);    // view DATASET --out PAGE.html (app/view_cmd.cpp)
 void add_render(CLI::App& app, int& rc);  // render DATASET --id ID --out FILE (app/render_cmd.cpp)
 void add_corpus(CLI::App& app, int& rc);          // corpus --out DIR (app/corpus_cmd.cpp)
+void add_keys(CLI::App& app, int& rc);            // keys generate DIR (app/keys_cmd.cpp)
 void add_slurm(CLI::App& app, int& rc);           // slurm curate (app/slurm_cmd.cpp)  // also in primereach-model (with --checkpoint)
 
 /// A prediction folder for evaluate_dataset: <id>.npy files, the method's name and table block.

@@ -45,6 +45,10 @@ void add_curate(CLI::App& app, int& rc) {
   cmd->add_option("--send", o->send, "run up to --split-after and send the rest to this endpoint (zmq)");
   cmd->add_option("--receive", o->receive, "receive from this endpoint and run the rest of the graph");
   cmd->add_option("--split-after", o->split_after, "where --send/--receive cut the graph")->capture_default_str();
+  cmd->add_option("--curve-key", o->curve_key, "with --send/--receive: this end's CURVE key pair, NAME.key (keys generate)");
+  cmd->add_option("--curve-server", o->curve_server, "with --send: the receiver's public key, NAME.pub");
+  cmd->add_option("--curve-allow", o->curve_allow, "with --receive: the senders allowed in, a NAME.pub or a folder of them");
+  cmd->add_flag("--insecure", o->insecure, "allow a plain tcp link that can leave this machine (no keys)");
   cmd->add_option("--sender-name", o->sender_name, "with --send: this process's name at the receiver (default HOST:PID)");
   cmd->add_option("--senders", o->senders, "with --receive: how many --send processes feed it (fan-in)")
       ->capture_default_str();

@@ -31,6 +31,10 @@ GraphSpec curation_graph(const CurateOptions& o) {
   if ((o.senders != 1 || o.sender_timeout_s >= 0) && o.receive.empty())
     throw ConfigError("curate: --senders and --sender-timeout go with --receive");
   if (o.senders < 1) throw ConfigError("curate: --senders must be at least 1");
+  if ((!o.curve_key.empty() || o.insecure) && o.send.empty() && o.receive.empty())
+    throw ConfigError("curate: --curve-key and --insecure go with --send or --receive");
+  if (!o.curve_server.empty() && o.send.empty()) throw ConfigError("curate: --curve-server goes with --send");
+  if (!o.curve_allow.empty() && o.receive.empty()) throw ConfigError("curate: --curve-allow goes with --receive");
 
   // Each path's format: its FORMAT: prefix, else --format. One format gives that format's preset
   // exactly; several give mixed_reader and the union of the presets' event detectors.
@@ -128,12 +132,18 @@ GraphSpec curation_graph(const CurateOptions& o) {
     Params p;
     p.set("endpoint", o.send);
     if (!o.sender_name.empty()) p.set("name", o.sender_name);
+    if (!o.curve_key.empty()) p.set("curve_key", o.curve_key);
+    if (!o.curve_server.empty()) p.set("curve_server", o.curve_server);
+    if (o.insecure) p.set("insecure", "true");
     part.nodes.push_back({"zmq_sink", p});
   } else {
     Params p;
     p.set("endpoint", o.receive);
     if (o.senders != 1) p.set("producers", fmt::format("{}", o.senders));
     if (o.sender_timeout_s >= 0) p.set("peer_timeout_s", num(o.sender_timeout_s));
+    if (!o.curve_key.empty()) p.set("curve_key", o.curve_key);
+    if (!o.curve_allow.empty()) p.set("curve_allow", o.curve_allow);
+    if (o.insecure) p.set("insecure", "true");
     part.nodes.push_back({"zmq_source", p});
     // The tail after the split point is format-independent.
     bool after = false;

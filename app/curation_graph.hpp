@@ -24,6 +24,10 @@ struct CurateOptions {
   std::string sender_name;       // --send: how the receiver names this process (zmq_sink name)
   int senders = 1;               // --receive: processes sending to it (zmq_source producers)
   double sender_timeout_s = -1;  // --receive: a silent sender is dead after this (< 0: the default)
+  // The zmq edge's CURVE keys (nodes/io/link_security.hpp) or --insecure for a plain one that
+  // leaves the machine: --send takes curve_key + curve_server, --receive curve_key + curve_allow.
+  std::string curve_key, curve_server, curve_allow;
+  bool insecure = false;
 };
 
 /// reader ! gaze_projector [! gaze_csv_writer] ! event source ! prime_detector ! sequence_cutter

@@ -32,6 +32,9 @@ GraphSpec live_graph(const LiveArgs& a) {
   GraphSpec g;
   Params src;
   src.set("listen", a.listen);
+  if (!a.curve_key.empty()) src.set("curve_key", a.curve_key);
+  if (!a.curve_allow.empty()) src.set("curve_allow", a.curve_allow);
+  if (a.insecure) src.set("insecure", "true");
   src.set("idle_s", num(a.idle_s));
   src.set("queue", fmt::format("{}", a.queue));
   src.set("progress_s", num(a.progress_s));
@@ -57,7 +60,13 @@ GraphSpec live_graph(const LiveArgs& a) {
   // generated motion goes to OUT/generated (the predictions folder `evaluate --pred` reads).
   if (!a.publish.empty() || !a.jsonl.empty()) {
     Params pub;
-    if (!a.publish.empty()) pub.set("publish", a.publish);
+    if (!a.publish.empty()) {
+      pub.set("publish", a.publish);
+      const std::string allow = a.publish_allow.empty() ? a.curve_allow : a.publish_allow;
+      if (!a.curve_key.empty()) pub.set("curve_key", a.curve_key);
+      if (!allow.empty()) pub.set("curve_allow", allow);
+      if (a.insecure) pub.set("insecure", "true");
+    }
     if (!a.jsonl.empty()) pub.set("jsonl", a.jsonl);
     g.nodes.push_back({"live_publisher", pub});
   }
@@ -88,6 +97,10 @@ void add_live(CLI::App& app, int& rc) {
   cmd->add_option("--listen", a->listen, "endpoint to bind for clients (PULL), e.g. tcp://*:5560")->required();
   cmd->add_option("--out", a->out, "dataset folder; grows while the session runs, reused on restart")->required();
   cmd->add_option("--publish", a->publish, "PUB endpoint for results as they happen (docs/live-output.md)");
+  cmd->add_option("--curve-key", a->curve_key, "CURVE: this receiver's key pair, NAME.key (primereach keys generate)");
+  cmd->add_option("--curve-allow", a->curve_allow, "CURVE: the devices allowed to send, a NAME.pub or a folder of them");
+  cmd->add_option("--publish-allow", a->publish_allow, "CURVE: the subscribers allowed on --publish (default: --curve-allow)");
+  cmd->add_flag("--insecure", a->insecure, "allow plain tcp endpoints that can leave this machine (no keys)");
   cmd->add_option("--events-jsonl", a->jsonl, "append the same results as JSON lines to this file");
   cmd->add_option("--checkpoint", a->checkpoint, "generate motion for each sequence with this model");
   cmd->add_option("--condition", a->condition, "generator condition (default: the model's)");

@@ -12,6 +12,10 @@ struct LiveArgs {
   double index_interval_s = 5;
   int index_every = 20, threads = 0, stop_after = 0, dno_iters = 0, queue = 4096;
   unsigned split_seed = 0;
+  // CURVE (nodes/io/link_security.hpp): the receiver's key pair for --listen and --publish, the
+  // devices allowed to send, the subscribers allowed to listen (default: the same list).
+  std::string curve_key, curve_allow, publish_allow;
+  bool insecure = false;
 };
 
 /// TBB threads for the live graph: `requested`, or the cores + 4. Some of the live graph's threads

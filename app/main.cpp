@@ -76,6 +76,7 @@ int main(int argc, char** argv) {
   pr::cli::add_corpus(app, rc);
   pr::cli::add_view(app, rc);
   pr::cli::add_render(app, rc);
+  pr::cli::add_keys(app, rc);
   // Served by primereach-model (main hands them over before parsing); listed so --help shows them.
   app.add_subcommand("train", "train the diffusion model: text pretraining, fine-tuning with conditions (primereach-model)")
       ->allow_extras();

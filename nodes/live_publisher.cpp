@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 #include <zmq.hpp>
 
+#include "nodes/io/link_security.hpp"
 #include "nodes/live/wall_clock.hpp"
 #include "nodes/pipeline.hpp"
 
@@ -21,6 +22,7 @@ nlohmann::ordered_json vec(const Vec3& v) { return nlohmann::ordered_json::array
 
 LivePublisher::LivePublisher(const Params& p) : jsonl_path_(p.str("jsonl")) {
   const std::string endpoint = p.str("publish");
+  const LinkSecurity security(p, LinkSecurity::Role::kServer, "live_publisher", endpoint.empty() ? "inproc://none" : endpoint);
   p.check_all_used(type());
   if (endpoint.empty() && jsonl_path_.empty()) throw ConfigError("live_publisher: give publish=ENDPOINT or jsonl=FILE");
   if (!endpoint.empty()) {
@@ -28,9 +30,11 @@ LivePublisher::LivePublisher(const Params& p) : jsonl_path_(p.str("jsonl")) {
     pub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::pub);
     pub_->set(zmq::sockopt::linger, 1000);
     pub_->set(zmq::sockopt::sndhwm, 100000);
+    security.apply(*pub_);
     try {
+      guard_ = guard_if_server(*ctx_, *pub_, security, fmt::format("live_publisher {}", endpoint));
       pub_->bind(endpoint);
-    } catch (const zmq::error_t& e) {
+    } catch (const std::exception& e) {  // zmq::error_t, or the CURVE guard's own setup
       throw ConfigError(fmt::format("live_publisher: cannot bind {} ({})", endpoint, e.what()));
     }
     bound_ = pub_->get(zmq::sockopt::last_endpoint);
@@ -44,7 +48,8 @@ LivePublisher::LivePublisher(const Params& p) : jsonl_path_(p.str("jsonl")) {
 
 LivePublisher::~LivePublisher() {
   if (jsonl_) std::fclose(jsonl_);
-  pub_.reset();  // before the context
+  guard_.reset();  // before the socket it watches
+  pub_.reset();    // before the context
 }
 
 void LivePublisher::send(const std::string& type, nlohmann::ordered_json& item) {

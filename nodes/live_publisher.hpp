@@ -31,6 +31,7 @@ class socket_t;
 }  // namespace zmq
 
 namespace pr {
+class CurveGuard;
 
 class LivePublisher : public Node {
  public:
@@ -53,6 +54,7 @@ class LivePublisher : public Node {
 
   std::unique_ptr<zmq::context_t> ctx_;
   std::unique_ptr<zmq::socket_t> pub_;
+  std::unique_ptr<CurveGuard> guard_;  // CURVE: the subscribers allowed in (curve_key, curve_allow)
   std::string bound_;
   std::FILE* jsonl_ = nullptr;
   std::string jsonl_path_;

@@ -69,6 +69,7 @@ void LiveSource::reset_stop() { g_stop_requested.store(false); }
 
 LiveSource::LiveSource(const Params& p)
     : listen_(p.required("listen")),
+      security_(p, LinkSecurity::Role::kServer, "live_source", listen_),
       idle_s_(p.real("idle_s", 10.0)),
       queue_max_(static_cast<std::size_t>(p.integer("queue", 4096))),
       max_bytes_(static_cast<std::size_t>(p.real("max_message_mb", 16.0) * (1 << 20))),
@@ -94,10 +95,13 @@ LiveSource::LiveSource(const Params& p)
     sock.set(zmq::sockopt::rcvhwm, 100000);
     // Past 4 × the limit ZeroMQ refuses the message itself; up to there it is counted.
     sock.set(zmq::sockopt::maxmsgsize, static_cast<int64_t>(4 * max_bytes_));
+    security_.apply(sock);
+    std::unique_ptr<CurveGuard> guard;  // before the socket binds; destroyed before it closes
     try {
+      guard = guard_if_server(ctx, sock, security_, fmt::format("live_source {}", listen_));
       sock.bind(listen_);
       b.set_value(sock.get(zmq::sockopt::last_endpoint));
-    } catch (const zmq::error_t& e) {
+    } catch (const std::exception& e) {  // zmq::error_t, or the CURVE guard's own setup
       b.set_value(std::string("error: ") + e.what());
       return;
     }

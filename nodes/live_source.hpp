@@ -45,6 +45,7 @@
 #include <thread>
 
 #include "nodes/live/protocol.hpp"
+#include "nodes/io/link_security.hpp"
 #include "nodes/node.hpp"
 
 namespace zmq {
@@ -105,6 +106,7 @@ class LiveSource : public Source {
   void write_summary(bool log_table);
 
   std::string listen_;
+  LinkSecurity security_;  // CURVE server (curve_key, curve_allow) or a plain link
   double idle_s_;
   std::size_t queue_max_;
   std::size_t max_bytes_;

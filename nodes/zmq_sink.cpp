@@ -27,6 +27,7 @@ std::uint64_t random_link_id() {
 
 ZmqSink::ZmqSink(const Params& p)
     : endpoint_(p.required("endpoint")),
+      security_(p, LinkSecurity::Role::kClient, "zmq_sink", endpoint_),
       bind_(p.flag("bind", false)),
       hwm_(static_cast<int>(p.integer("hwm", 64))),
       timeout_s_(p.real("timeout_s", 30.0)),
@@ -98,6 +99,7 @@ void ZmqSink::run() {
   sock.set(zmq::sockopt::immediate, 1);  // queue nothing for a peer that is not there
   sock.set(zmq::sockopt::sndtimeo, 200);
   sock.set(zmq::sockopt::linger, static_cast<int>(timeout_s_ * 1000));
+  security_.apply(sock);
   try {
     if (bind_) sock.bind(endpoint_);
     else sock.connect(endpoint_);

@@ -34,6 +34,7 @@
 #include <thread>
 
 #include "messages/codec.hpp"
+#include "nodes/io/link_security.hpp"
 #include "nodes/node.hpp"
 
 namespace pr {
@@ -56,6 +57,7 @@ class ZmqSink : public Node {
   void say_hello();
 
   std::string endpoint_;
+  LinkSecurity security_;  // CURVE client (curve_key, curve_server) or a plain link
   bool bind_;
   int hwm_;
   double timeout_s_;

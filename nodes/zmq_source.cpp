@@ -13,6 +13,7 @@ namespace pr {
 
 ZmqSource::ZmqSource(const Params& p)
     : endpoint_(p.required("endpoint")),
+      security_(p, LinkSecurity::Role::kServer, "zmq_source", endpoint_),
       bind_(p.flag("bind", true)),
       hwm_(static_cast<int>(p.integer("hwm", 64))),
       timeout_s_(p.real("timeout_s", 60.0)),
@@ -98,10 +99,13 @@ void ZmqSource::run() {
   sock.set(zmq::sockopt::rcvtimeo, 200);
   sock.set(zmq::sockopt::linger, 0);
   sock.set(zmq::sockopt::maxmsgsize, static_cast<int64_t>(max_bytes_ + 4096));
+  security_.apply(sock);
+  std::unique_ptr<CurveGuard> guard;  // before the socket binds; destroyed before it closes
   try {
+    guard = guard_if_server(ctx, sock, security_, fmt::format("zmq_source {}", endpoint_));
     if (bind_) sock.bind(endpoint_);
     else sock.connect(endpoint_);
-  } catch (const zmq::error_t& e) {
+  } catch (const std::exception& e) {  // zmq::error_t, or the CURVE guard's own setup
     report("setup", fmt::format("cannot {} ({})", bind_ ? "bind" : "connect", e.what()), true);
     std::lock_guard<std::mutex> lock(m_);
     done_ = true;

@@ -44,6 +44,7 @@
 #include <set>
 #include <thread>
 
+#include "nodes/io/link_security.hpp"
 #include "nodes/node.hpp"
 
 namespace pr {
@@ -82,6 +83,7 @@ class ZmqSource : public Source {
   std::string death_notice(const Sender& s, double silent_s) const;
 
   std::string endpoint_;
+  LinkSecurity security_;  // CURVE server (curve_key, curve_allow) or a plain link
   bool bind_;
   int hwm_;
   double timeout_s_;

@@ -22,6 +22,7 @@
 #include "graphs/graph_spec.hpp"
 #include "graphs/runner.hpp"
 #include "nodes/zmq_sink.hpp"
+#include "util/process.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
 
@@ -31,65 +32,8 @@ namespace pr {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
-
-/// The primereach binary as a child process, its output in `log`.
-struct Proc {
-  pid_t pid = -1;
-  std::string log;
-  Proc(const std::string& args, std::string log_file) : log(std::move(log_file)) {
-    const std::string cmd = fmt::format("exec {} {} >{} 2>&1", PR_BINARY, args, log);
-    pid = ::fork();
-    if (pid == 0) {
-      ::execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-      ::_exit(127);
-    }
-  }
-  ~Proc() {
-    if (pid > 0) {
-      ::kill(pid, SIGKILL);
-      ::waitpid(pid, nullptr, 0);
-    }
-  }
-  /// The exit code; -2 if killed by a signal; -1 if it did not end within timeout_s (then killed).
-  int wait(double timeout_s) {
-    const auto t0 = Clock::now();
-    int status = 0;
-    for (;;) {
-      const pid_t r = ::waitpid(pid, &status, WNOHANG);
-      if (r == pid) break;
-      if (r < 0) {
-        pid = -1;
-        return -3;
-      }
-      if (since(t0) > timeout_s) {
-        ::kill(pid, SIGKILL);
-        ::waitpid(pid, &status, 0);
-        pid = -1;
-        return -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    pid = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -2;
-  }
-  /// Still running (an exited child is left to wait() to collect).
-  bool running() const {
-    if (pid <= 0) return false;
-    siginfo_t info{};
-    return ::waitid(P_PID, static_cast<id_t>(pid), &info, WEXITED | WNOHANG | WNOWAIT) == 0 && info.si_pid == 0;
-  }
-  std::string text() const { return test::read_text(log); }
-  /// Waits until the log holds `what` (true) or timeout_s pass (false).
-  bool wait_for_log(const std::string& what, double timeout_s) const {
-    const auto t0 = Clock::now();
-    while (since(t0) < timeout_s) {
-      if (text().find(what) != std::string::npos) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return false;
-  }
-};
+using test::Proc;
+using test::since;
 
 const std::vector<std::string>& recordings() {
   static const std::vector<std::string> recs = [] {
