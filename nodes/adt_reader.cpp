@@ -55,6 +55,8 @@ json read_json(const std::string& path) {
     return json::parse(in);
   } catch (const json::parse_error& e) {
     throw DataError(path, fmt::format("malformed JSON (byte {}): {}", e.byte, e.what()));
+  } catch (const json::exception& e) {  // a number too large for a double, ... (fuzz/adt_fuzz)
+    throw DataError(path, fmt::format("malformed JSON: {}", e.what()));
   }
 }
 

@@ -69,8 +69,8 @@ for name in "${HARNESSES[@]}"; do
   logf="$BUILD/logs/$name.log"
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$logf" | tail -1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$logf" | tail -1)
-  cov=$(grep -o 'cov: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
-  ft=$(grep -o 'ft: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
+  cov=$(grep -ao 'cov: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
+  ft=$(grep -ao 'ft: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
   files=$(find "$BUILD/corpus/$name" -type f | wc -l)
   found=$(find "$BUILD/findings" -name "$name-*" -type f | wc -l)
   printf '%-14s %12s %9s %7s %7s %7s %8s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" "$files" "$found"

@@ -21,6 +21,7 @@ packages=(
   libcairo2-dev                    # primereach render: stick figures
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev  # primereach render: .mp4 / .gif
   chromium                         # headless browser for the viewer page's tests
+  clang libclang-rt-14-dev         # libFuzzer + sanitizer runtimes: scripts/fuzz.sh (fuzz/)
 )
 # The viewer page's front-end comes from npm (viewer/web/package-lock.json); Node.js and npm are
 # taken from the machine when it has them (nodesource's nodejs bundles npm), else from Debian.

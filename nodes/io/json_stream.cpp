@@ -308,10 +308,14 @@ bool JsonCursor::is_null() {
   if (s_.substr(i_, 4) == "null") { i_ += 4; return true; }
   return false;
 }
-void JsonCursor::skip() {
+void JsonCursor::skip() { skip_nested(0); }
+
+// Bounded like JsonArrayStream: a JSONL line of 100,000 '[' overflowed the stack (fuzz/json_fuzz).
+void JsonCursor::skip_nested(int depth) {
   char c = peek();
-  if (c == '{') { object([&](std::string_view) { skip(); }); return; }
-  if (c == '[') { array([&](std::size_t) { skip(); }); return; }
+  if ((c == '{' || c == '[') && depth >= kMaxJsonDepth) fail(fmt::format("nested deeper than {} levels", kMaxJsonDepth));
+  if (c == '{') { object([&](std::string_view) { skip_nested(depth + 1); }); return; }
+  if (c == '[') { array([&](std::size_t) { skip_nested(depth + 1); }); return; }
   if (c == '"') { string_value(); return; }
   if (s_.substr(i_, 4) == "true" || s_.substr(i_, 4) == "null") { i_ += 4; return; }
   if (s_.substr(i_, 5) == "false") { i_ += 5; return; }

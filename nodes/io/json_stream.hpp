@@ -67,7 +67,7 @@ class JsonCursor {
   std::string string_value();      // a string, escapes decoded minimally
   double number();
   std::int64_t integer();
-  void skip();                     // any value
+  void skip();                     // any value (at most kMaxJsonDepth deep, else fail())
   bool is_null();
 
   /// Calls f(key) for each member; f must consume the member's value.
@@ -98,6 +98,7 @@ class JsonCursor {
   [[noreturn]] void fail(const std::string& what) const;
 
  private:
+  void skip_nested(int depth);
   std::string_view s_;
   std::size_t i_ = 0;
   std::string where_;

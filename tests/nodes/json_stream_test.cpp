@@ -557,6 +557,28 @@ TEST(JsonCursor, MalformedTextIsDataError) {
 }
 
 
+// Found by fuzz/json_fuzz: JsonCursor (one JSONL line, one element) skipped nested values by
+// recursion without a bound, so a line of 100,000 '[' overflowed the stack. Now it is bounded
+// like the stream: 64 levels are read, a 65th is a DataError.
+TEST(JsonCursor, SkippingIsBoundedInDepth) {
+  const auto nested = [](int levels) { return std::string(levels, '[') + "1" + std::string(levels, ']'); };
+  const std::string deepest_allowed = nested(kMaxJsonDepth);  // JsonCursor holds a view: keep the text
+  JsonCursor ok(deepest_allowed, "ok.jsonl:1");
+  EXPECT_NO_THROW(ok.skip());
+  EXPECT_TRUE(ok.at_end());
+  for (const int levels : {kMaxJsonDepth + 1, 100000}) {
+    const std::string text = nested(levels);
+    JsonCursor deep(text, "deep.jsonl:1");
+    try {
+      deep.skip();
+      ADD_FAILURE() << levels << " levels were skipped";
+    } catch (const DataError& e) {
+      EXPECT_NE(std::string(e.what()).find("deep.jsonl:1"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("nested deeper than 64 levels"), std::string::npos) << e.what();
+    }
+  }
+}
+
 // Found by fuzz/json_fuzz: a file whose top level was damaged threw from the constructor, which
 // runs no destructor, so every such file stayed open (a FILE and a descriptor each).
 TEST(JsonArrayStream, AFileRefusedWhileOpeningIsClosed) {

@@ -38,12 +38,14 @@ std::string data_error(const std::function<void()>& f) {
 }
 
 // A value of the wrong type in metadata.json, instances.json or skeleton_aria_association.json
-// escaped as nlohmann's type_error ("cannot use value() with number"), naming no file.
+// escaped as nlohmann's type_error ("cannot use value() with number"), and a number no double
+// holds as its out_of_range, naming no file.
 TEST(ReaderFuzzFindings, AdtJsonOfTheWrongTypeIsADataErrorNamingTheFile) {
   struct Case {
     std::string file, text;
   };
   for (const Case& c : {Case{"metadata.json", R"({"dataset_name": 5})"}, Case{"metadata.json", "[1, 2]"},
+                        Case{"metadata.json", R"({"dataset_name": "x", "n": 7e7777777})"},  // no double holds it
                         Case{"instances.json", R"({"1": {"instance_name": 7}})"},
                         Case{"skeleton_aria_association.json", R"({"SkeletonMetadata": [{"SkeletonName": 3}]})"}}) {
     SCOPED_TRACE(c.file + ": " + c.text);
