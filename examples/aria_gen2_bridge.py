@@ -4,6 +4,8 @@
     aria_gen2 auth pair                      # once, with the Aria companion app
     examples/aria_gen2_bridge.py --to tcp://RECEIVER:5555 [--stream my-headset] [--profile mp_streaming_demo]
     examples/aria_gen2_bridge.py --to tcp://RECEIVER:5555 --simulate 30     # no glasses, no SDK: synthetic data
+    # with CURVE keys (primereach keys generate; the receiver lists headset.pub in --curve-allow):
+    examples/aria_gen2_bridge.py --to tcp://RECEIVER:5555 --curve-key keys/headset.key --curve-server keys/recv.pub
 
 The glasses run eye tracking, VIO and hand tracking on the device and stream the results; the
 client SDK's StreamReceiver calls back per result. This bridge turns those callbacks into the live
@@ -72,6 +74,32 @@ def log(msg):
 
 # =============================================================================== protocol (no SDK)
 
+def read_curve_keys(path):
+    """A primereach key file (primereach keys generate DIR --name NAME): NAME.key holds
+    'public = ...' and 'secret = ...', NAME.pub only 'public = ...' (Z85)."""
+    keys = {}
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if line and not line.startswith("#"):
+                name, _, value = line.partition("=")
+                keys[name.strip()] = value.strip().encode()
+    return keys
+
+
+def use_curve(sock, curve_key, curve_server):
+    """CURVE client (README "Security between machines"): this end's NAME.key and the
+    receiver's NAME.pub. The receiver must list this end's NAME.pub in its --curve-allow."""
+    if not curve_key and not curve_server:
+        return
+    if not (curve_key and curve_server):
+        raise ValueError("CURVE needs both --curve-key (this end's NAME.key) and --curve-server (the receiver's NAME.pub)")
+    own, server = read_curve_keys(curve_key), read_curve_keys(curve_server)
+    sock.curve_secretkey = own["secret"]
+    sock.curve_publickey = own["public"]
+    sock.curve_serverkey = server["public"]
+
+
 class LiveClient:
     """A live protocol client: thread-safe sample intake, batches every `batch_ms` of wall time,
     one PUSH socket, every send ZMQ_DONTWAIT (a message the queue cannot take is counted in
@@ -86,7 +114,7 @@ class LiveClient:
 
     def __init__(self, endpoint, stream, dataset="live", device="aria-gen2", world_up="z",
                  has=("pose", "gaze", "hands"), batch_ms=100.0, hwm=10000, linger_ms=5000,
-                 max_buffer=100000, context=None):
+                 max_buffer=100000, context=None, curve_key=None, curve_server=None):
         if not (1 <= len(stream) <= 128 and all(c.isascii() and (c.isalnum() or c in "._-") for c in stream)):
             raise ValueError(f"stream id '{stream}': 1-128 characters of [A-Za-z0-9._-]")
         if world_up not in ("y", "z"):
@@ -99,6 +127,7 @@ class LiveClient:
         self.sock = self.ctx.socket(zmq.PUSH)
         self.sock.setsockopt(zmq.SNDHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, linger_ms)
+        use_curve(self.sock, curve_key, curve_server)
         self.sock.connect(endpoint)  # the receiver may start later: messages queue meanwhile
         self.lock = threading.Lock()
         self.buffers = {t: [] for t in self.TYPES}
@@ -369,12 +398,15 @@ def main(argv=None):
     ap.add_argument("--calib-timeout", type=float, default=5.0)
     ap.add_argument("--batch-ms", type=float, default=100.0)
     ap.add_argument("--simulate", type=float, metavar="SECONDS", help="no SDK: send synthetic data for SECONDS")
+    ap.add_argument("--curve-key", help="CURVE: this bridge's key pair, NAME.key (primereach keys generate)")
+    ap.add_argument("--curve-server", help="CURVE: the receiver's public key, NAME.pub")
     a = ap.parse_args(argv)
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    client = LiveClient(a.to, a.stream, dataset=a.dataset, batch_ms=a.batch_ms)
+    client = LiveClient(a.to, a.stream, dataset=a.dataset, batch_ms=a.batch_ms, curve_key=a.curve_key,
+                        curve_server=a.curve_server)
     try:
         if a.simulate is not None:
             run_simulated(a.simulate, client, stop)

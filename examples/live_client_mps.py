@@ -6,8 +6,10 @@ python3-msgpack). It sends what `primereach replay --format mps FOLDER` sends â€
 the same values bit for bit, the same batches, the same seq numbers â€” so a test can check that the
 two are curated alike:
 
-    primereach live --listen tcp://*:5555 ... &
+    primereach live --listen tcp://127.0.0.1:5555 ... &
     examples/live_client_mps.py ../shared/data/aria/mps_sample --to tcp://127.0.0.1:5555 --speed 4
+    # from another machine, with CURVE keys (primereach keys generate; README "Security between machines"):
+    #   ... --to tcp://RECEIVER:5555 --curve-key keys/headset.key --curve-server keys/recv.pub
 
 What it reads, exactly as nodes/mps_reader.cpp and nodes/readers/aria_csv.cpp read it:
   pose   trajectory/closed_loop_trajectory.csv (or slam/, or the folder itself):
@@ -370,14 +372,42 @@ def plan(folder, stream, batch_ms, max_gap_s, gaze_file=None, dataset="mps", dev
 
 # ----------------------------------------------------------------------------- sending
 
+
+def read_curve_keys(path):
+    """A primereach key file (primereach keys generate DIR --name NAME): NAME.key holds
+    'public = ...' and 'secret = ...', NAME.pub only 'public = ...' (Z85)."""
+    keys = {}
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if line and not line.startswith("#"):
+                name, _, value = line.partition("=")
+                keys[name.strip()] = value.strip().encode()
+    return keys
+
+
+def use_curve(sock, curve_key, curve_server):
+    """CURVE client (README "Security between machines"): this end's NAME.key and the
+    receiver's NAME.pub. The receiver must list this end's NAME.pub in its --curve-allow."""
+    if not curve_key and not curve_server:
+        return
+    if not (curve_key and curve_server):
+        raise ValueError("CURVE needs both --curve-key (this end's NAME.key) and --curve-server (the receiver's NAME.pub)")
+    own, server = read_curve_keys(curve_key), read_curve_keys(curve_server)
+    sock.curve_secretkey = own["secret"]
+    sock.curve_publickey = own["public"]
+    sock.curve_serverkey = server["public"]
+
+
 class Sender:
     """A PUSH socket that never blocks: a send the queue cannot take is counted and dropped."""
 
-    def __init__(self, endpoint, hwm=10000, linger_ms=5000, context=None):
+    def __init__(self, endpoint, hwm=10000, linger_ms=5000, context=None, curve_key=None, curve_server=None):
         self.ctx = context or zmq.Context.instance()
         self.sock = self.ctx.socket(zmq.PUSH)
         self.sock.setsockopt(zmq.SNDHWM, hwm)
         self.sock.setsockopt(zmq.LINGER, linger_ms)
+        use_curve(self.sock, curve_key, curve_server)
         self.sock.connect(endpoint)  # the receiver may come up later: messages queue meanwhile
         self.sent = 0
         self.could_not_send = 0
@@ -418,6 +448,8 @@ def main(argv=None):
     ap.add_argument("--max-gap", type=float, default=1.0, help="pacing: longer device-time gaps are played this long")
     ap.add_argument("--dataset", default="mps", help="hello's dataset")
     ap.add_argument("--device", default="replay", help="hello's device")
+    ap.add_argument("--curve-key", help="CURVE: this client's key pair, NAME.key (primereach keys generate)")
+    ap.add_argument("--curve-server", help="CURVE: the receiver's public key, NAME.pub")
     ap.add_argument("--hwm", type=int, default=10000)
     ap.add_argument("--linger-ms", type=int, default=5000)
     ap.add_argument("--report", help="write the counts as JSON")
@@ -435,7 +467,7 @@ def main(argv=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__("now", True))
 
-    sender = Sender(a.to, a.hwm, a.linger_ms)
+    sender = Sender(a.to, a.hwm, a.linger_ms, curve_key=a.curve_key, curve_server=a.curve_server)
     start = time.monotonic()
     next_seq = 0
     bye = None

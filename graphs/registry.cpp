@@ -200,7 +200,8 @@ Registry::Registry() {
              {"curve_allow", "(none) — CURVE: the clients allowed in, a NAME.pub or a folder of them"},
              {"insecure", "false — allow a plain tcp link that can leave this machine"}},
             Placement::kPerStream,
-            "zmq_source endpoint=tcp://*:5555 ! sequence_cutter ! feature_encoder ! dataset_writer out=ds",
+            "zmq_source endpoint=tcp://*:5555 curve_key=keys/recv.key curve_allow=keys/senders ! sequence_cutter ! "
+            "feature_encoder ! dataset_writer out=ds",
             Ports::emitting(KindSet::any())},
            [](const Params& p) { return std::unique_ptr<Source>(new ZmqSource(p)); });
   add_link({"live_source", "", "live devices over the live protocol (PULL, fan-in): one stream per session",
@@ -220,7 +221,8 @@ Registry::Registry() {
              {"curve_allow", "(none) — CURVE: the clients allowed in, a NAME.pub or a folder of them"},
              {"insecure", "false — allow a plain tcp link that can leave this machine"}},
             Placement::kPerStream,
-            "live_source listen=tcp://*:5560 ! gaze_projector ! reach_detector ! prime_detector ! event_log",
+            "live_source listen=tcp://*:5560 curve_key=keys/recv.key curve_allow=keys/devices ! gaze_projector ! reach_detector ! "
+            "prime_detector ! event_log",
             Ports::emitting(kLiveOut)},
            [](const Params& p) { return std::unique_ptr<Source>(new LiveSource(p)); });
   add_node({"tee", "", "every message to every branch (names a fork: branches start from NAME.)", "anything",
@@ -368,7 +370,8 @@ Registry::Registry() {
              {"curve_server", "(none) — CURVE: the receiver's public key, NAME.pub"},
              {"insecure", "false — allow a plain tcp link that can leave this machine"}},
             Placement::kShared,
-            "adt_reader path=rec ! gaze_projector ! in_hand_detector ! prime_detector ! zmq_sink endpoint=tcp://recv:5555",
+            "adt_reader path=rec ! gaze_projector ! in_hand_detector ! prime_detector ! zmq_sink endpoint=tcp://recv:5555 "
+            "curve_key=keys/m1.key curve_server=keys/recv.pub",
             Ports::sink()},
            factory<ZmqSink>());
 }

@@ -15,7 +15,8 @@
 // Counters on EndOfStream: live_publisher.{events, primes, discards, sequences}
 //
 // Parameters: publish = (endpoint to bind, e.g. tcp://*:5561), jsonl = (file; appended), one of
-//             them required
+//             them required; curve_key, curve_allow (CURVE server: the subscribers' .pub files),
+//             insecure = false (nodes/io/link_security.hpp)
 // Example: ... ! prime_detector ! sequence_cutter ! live_publisher publish=tcp://*:5561 jsonl=out.jsonl
 #include <cstdio>
 #include <memory>

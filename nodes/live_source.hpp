@@ -28,7 +28,8 @@
 // Parameters: listen (required: tcp://*:5560, ipc:///tmp/pr-live), idle_s = 10, queue = 4096,
 //   max_message_mb = 16, max_streams = 1024, counters = (file), progress_s = 0 (periodic line: streams, rates, drops,
 //   lag), duration_s = 0 (end after this long; 0 = until stopped), stop_after = 0 (end once this
-//   many sessions have ended and none is open; 0 = never)
+//   many sessions have ended and none is open; 0 = never), curve_key, curve_allow (CURVE server:
+//   its NAME.key, the devices' .pub files), insecure = false (nodes/io/link_security.hpp)
 // Example: primereach run "live_source listen=tcp://*:5560 ! gaze_projector ! reach_detector !
 //          prime_detector ! event_log"
 // Deviation from the spec: a message over 4 × max_message_mb (64 MiB by default) is refused by

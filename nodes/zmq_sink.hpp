@@ -27,7 +27,9 @@
 //
 // Parameters: endpoint (required), bind = false, hwm = 64, timeout_s = 30,
 //             name = <hostname>:<pid> (how the receiver names this sender),
-//             heartbeat_s = 1 (0: no heartbeats; the receiver then never declares this sender dead)
+//             heartbeat_s = 1 (0: no heartbeats; the receiver then never declares this sender dead),
+//             curve_key, curve_server (CURVE client: its own NAME.key, the receiver's NAME.pub),
+//             insecure = false (a plain tcp link that can leave the machine is refused without it)
 #include <condition_variable>
 #include <deque>
 #include <mutex>

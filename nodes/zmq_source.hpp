@@ -35,7 +35,10 @@
 //          → zmq_source endpoint=tcp://*:5555 producers=3 peer_timeout_s=10
 //
 // Parameters: endpoint (required), bind = true, hwm = 64, timeout_s = 60, producers = 1,
-//             peer_timeout_s = 10, max_message_mb = 64
+//             peer_timeout_s = 10, max_message_mb = 64,
+//             curve_key, curve_allow (CURVE server: its NAME.key, the clients' .pub files), insecure =
+//             false (a plain tcp link that can leave the machine is refused without it:
+//             nodes/io/link_security.hpp)
 #include <chrono>
 #include <condition_variable>
 #include <deque>

@@ -24,9 +24,11 @@ jobs=$(nproc 2>/dev/null || echo 2)
 ./scripts/install-deps.sh
 
 # The concurrent tests TSan runs (ctest -R), and the targets they need.
-TSAN_TESTS='Graph|Dag|FanIn|Tee|Zmq|Live|Replay|Shards|Slurm|DatasetWriterLive|Curation'
+TSAN_TESTS='^(CurationGraph|MixedCurationGraph|DagGraph|FanIn|Tee|ZmqLink|LiveSource|LiveGraph|Replay|Shards|SlurmCurate|SlurmCluster|DatasetWriterLive|CurveLink)\.'
 TSAN_TARGETS=(primereach curation_graph_test dag_graph_test fan_in_test live_graph_test shards_test slurm_curate_test
-  slurm_cluster_test tee_test zmq_link_test live_source_test replay_test dataset_writer_live_test example_custom_graph)
+  slurm_cluster_test tee_test zmq_link_test live_source_test replay_test dataset_writer_live_test curve_link_test
+  mixed_reader_test
+  example_custom_graph)
 
 case $SANITIZE in
   "")

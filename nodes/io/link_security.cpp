@@ -227,12 +227,16 @@ void CurveGuard::read_monitor() {
   std::memcpy(&value, static_cast<const char*>(ev[0].data()) + 2, 4);
   if (event == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH) return;  // ZAP said no: logged in answer_zap
   ++refused_n_;
+  const std::string on = ev.size() > 1 ? ev[1].to_string() : "?";
+  if (event == ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) {  // the value is an errno: the peer left mid-handshake
+    log_refusal(fmt::format("refused a peer on {}: the handshake broke off ({})", on, std::strerror(static_cast<int>(value))));
+    return;
+  }
   const char* why = value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH ? "it speaks no CURVE (no keys)"
                     : value >= ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC && value < ZMQ_PROTOCOL_ERROR_ZAP_UNSPECIFIED
                         ? "its handshake does not decrypt (it has the wrong server key)"
                         : "the handshake failed";
-  log_refusal(fmt::format("refused a peer on {}: {} (ZeroMQ handshake error 0x{:x})", ev.size() > 1 ? ev[1].to_string() : "?",
-                          why, value));
+  log_refusal(fmt::format("refused a peer on {}: {} (ZeroMQ handshake error 0x{:x})", on, why, value));
 }
 
 void CurveGuard::log_refusal(const std::string& what) {

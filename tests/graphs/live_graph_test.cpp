@@ -402,6 +402,50 @@ TEST(LiveGraph, ThePythonClientIsCuratedLikeReplay) {
   EXPECT_GT(counters["python"]["mps_sample"]["gaze_projector.rays"].get<int>(), 100);
 }
 
+// The same Python client with CURVE keys (README "Security between machines"): the receiver lets
+// in the client whose NAME.pub it lists; the client without keys is refused, logged, and its
+// session never reaches the graph (no stream, nothing curated).
+TEST(LiveGraph, ThePythonClientConnectsWithCurveKeysAndWithoutThemIsRefused) {
+  const std::string py = python_with_zmq();
+  if (py.empty()) GTEST_SKIP() << "no python3 with zmq and msgpack (python3-zmq, python3-msgpack)";
+  if (!test::has_data()) GTEST_SKIP() << "no bundled data";
+  const std::string mps = test::data_dir() + "/aria/mps_sample";
+  const std::string client = std::string(PR_TESTDATA_DIR) + "/../../examples/live_client_mps.py";
+  const std::string keys = test::temp_dir("live-curve-keys");
+  std::filesystem::remove_all(keys);
+  for (const char* name : {"receiver", "headset"})
+    ASSERT_EQ(test::run_binary(fmt::format("keys generate {} --name {}", keys, name), keys + "-" + name + ".log"), 0);
+  const std::string curve = fmt::format(" --curve-key {0}/receiver.key --curve-allow {0}/headset.pub", keys);
+  {
+    LiveRun run("curve-allowed");
+    Process receiver(run.receiver_args(1) + curve, run.dir + "/live.log");
+    Process sender(fmt::format("{0} {1} --to {2} --speed 10 --stream mps_sample --curve-key {3}/headset.key "
+                               "--curve-server {3}/receiver.pub",
+                               client, mps, run.ep, keys),
+                   run.dir + "/client.log", py);
+    ASSERT_EQ(sender.wait(120), 0) << test::read_text(run.dir + "/client.log");
+    ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
+    const json c = json::parse(test::read_text(run.out + "/live_counters.json"))["streams"]["mps_sample"];
+    EXPECT_GT(c["samples"]["gaze"].get<int>(), 100);
+    EXPECT_NE(test::read_text(run.dir + "/live.log").find("CURVE: 1 handshake(s) allowed, 0 refused"), std::string::npos)
+        << test::read_text(run.dir + "/live.log");
+  }
+  {
+    LiveRun run("curve-refused");
+    Process receiver(fmt::format("live --listen {} --out {} --duration-s 4 --progress-s 1", run.ep, run.out) + curve,
+                     run.dir + "/live.log");
+    Process sender(fmt::format("{} {} --to {} --speed 10 --stream mps_sample --linger-ms 0", client, mps, run.ep),
+                   run.dir + "/client.log", py);
+    EXPECT_EQ(sender.wait(120), 0) << test::read_text(run.dir + "/client.log");
+    ASSERT_EQ(receiver.wait(60), 0) << test::read_text(run.dir + "/live.log");
+    const std::string log = test::read_text(run.dir + "/live.log");
+    // "it speaks no CURVE", or a broken pipe when the client left before the handshake could fail.
+    EXPECT_NE(log.find("refused a peer"), std::string::npos) << log;
+    const json counters = json::parse(test::read_text(run.out + "/live_counters.json"));
+    EXPECT_TRUE(counters["streams"].empty()) << counters.dump();  // not one message got in
+  }
+}
+
 TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
   // Gen 2 rates (gaze 30 Hz, pose and hands 10 Hz, 100-ms batches) from a 5-minute recording
   // looped, at 60x: 10 minutes of session (2 loops) against 2 hours (24 loops, 2 minutes).
