@@ -54,7 +54,7 @@ pids=()
 status=0
 for name in "${HARNESSES[@]}"; do
   [ -x "$BUILD/fuzz/${name}_fuzz" ] || { log "no harness $name (fuzz/${name}_fuzz.cpp)"; exit 2; }
-  log "$name: ${FUZZ_RUNS:+$FUZZ_RUNS runs}${FUZZ_RUNS:-${SECONDS_EACH} s}"
+  log "$name: $([ -n "${FUZZ_RUNS:-}" ] && echo "$FUZZ_RUNS runs" || echo "$SECONDS_EACH s")"
   run_one "$name" &
   pids+=($!)
   if [ ${#pids[@]} -ge "$JOBS" ]; then

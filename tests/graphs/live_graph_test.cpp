@@ -20,6 +20,7 @@
 #include <unistd.h>
 
 #include "nodes/io/npy.hpp"
+#include "util/sanitizer.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
 
@@ -214,7 +215,8 @@ TEST(LiveGraph, ARecordingReplayedAt1xEqualsOffline) {
 }
 
 TEST(LiveGraph, EightConcurrentStreamsEachGetTheirOfflineResult) {
-  live_equals_offline("eight", recordings("live-b", 8, 40), 20);
+  // Under a sanitizer the receiver is several times slower: a pace it can keep up with.
+  live_equals_offline("eight", recordings("live-b", 8, 40), test::under_sanitizer() ? 4 : 20);
 }
 
 TEST(LiveGraph, AClientKilledMidStreamIsEndedByTheIdleTimeoutAndItsResultsKept) {
@@ -447,6 +449,7 @@ TEST(LiveGraph, ThePythonClientConnectsWithCurveKeysAndWithoutThemIsRefused) {
 }
 
 TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
+  if (test::under_sanitizer()) GTEST_SKIP() << "resident memory under a sanitizer is not the program's own";
   // Gen 2 rates (gaze 30 Hz, pose and hands 10 Hz, 100-ms batches) from a 5-minute recording
   // looped, at 60x: 10 minutes of session (2 loops) against 2 hours (24 loops, 2 minutes).
   auto rec = test::scenario("live-soak", 300, 6, 9);

@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include "nodes/io/npy.hpp"
+#include "util/sanitizer.hpp"
 #include "util/test_util.hpp"
 
 namespace fs = std::filesystem;
@@ -436,6 +437,7 @@ long rss_kb() {
 }
 
 TEST(DatasetWriterLive, MemoryDoesNotHoldFeatures) {
+  if (test::under_sanitizer()) GTEST_SKIP() << "resident memory under a sanitizer is not the program's own";
   // 150 sequences of 300 frames: ~95 MB of features as doubles if the writer kept them.
   const std::string out = test::temp_dir("live_memory") + "/live";
   DatasetWriter w(live_params(out, 20));
