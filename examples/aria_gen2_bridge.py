@@ -74,6 +74,8 @@ def log(msg):
 
 # =============================================================================== protocol (no SDK)
 
+# read_curve_keys and use_curve are the same in both examples on purpose: each example is one file
+# that runs alone (a bridge machine carries only itself).
 def read_curve_keys(path):
     """A primereach key file (primereach keys generate DIR --name NAME): NAME.key holds
     'public = ...' and 'secret = ...', NAME.pub only 'public = ...' (Z85)."""
