@@ -12,7 +12,9 @@
 # (-rss_limit_mb) are saved under build-fuzz/findings/; the script then exits 1. A finding
 # becomes a regression test (tests/...) and its input a seed.
 #
-# Environment: FUZZ_JOBS (harnesses run side by side, default 1), FUZZ_TIMEOUT (s per input, 10),
+# Environment: FUZZ_SEED (libFuzzer's -seed; 0, the default, picks one; CI gives 1 with FUZZ_RUNS,
+# so its runs are the same every time), FUZZ_JOBS (harnesses run side by side, default 1),
+# FUZZ_TIMEOUT (s per input, 10),
 # FUZZ_RSS_MB (2048), FUZZ_MAX_LEN (bytes per input, 65536), BUILD (build-fuzz).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -46,7 +48,7 @@ run_one() {
   # Leaks are checked at exit of each input (detect_leaks); UBSan findings abort.
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
     "$BUILD/fuzz/${name}_fuzz" "${limit[@]}" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
-    -max_len="${FUZZ_MAX_LEN:-65536}" -print_final_stats=1 -artifact_prefix="$BUILD/findings/$name-" \
+    -max_len="${FUZZ_MAX_LEN:-65536}" -seed="${FUZZ_SEED:-0}" -print_final_stats=1 -artifact_prefix="$BUILD/findings/$name-" \
     "$corpus" >"$logf" 2>&1
 }
 

@@ -96,10 +96,9 @@ bool endpoint_stays_local(const std::string& endpoint) {
 }
 
 LinkSecurity::LinkSecurity(const Params& p, Role role, const std::string& node, const std::string& endpoint)
-    : role_(role), node_(node) {
+    : role_(role) {
   const std::string key = p.str("curve_key"), server = p.str("curve_server"), allow = p.str("curve_allow");
-  insecure_ = p.flag("insecure", false);
-  local_ = endpoint_stays_local(endpoint);
+  const bool insecure = p.flag("insecure", false), local = endpoint_stays_local(endpoint);
   const bool server_role = role == Role::kServer;
   if (server_role && !server.empty())
     throw ConfigError(fmt::format("{}: curve_server= is for the sending end (this end is the CURVE server: curve_key= "
@@ -116,7 +115,7 @@ LinkSecurity::LinkSecurity(const Params& p, Role role, const std::string& node, 
     else server_public_ = read_curve_keys(server, false).public_key;
     return;
   }
-  if (!local_ && !insecure_)
+  if (!local && !insecure)
     throw ConfigError(fmt::format(
         "{}: {} can leave this machine and the link has no keys: give {} (primereach keys generate DIR), or "
         "insecure=true (--insecure) to send in the clear",
@@ -133,11 +132,6 @@ void LinkSecurity::apply(zmq::socket_t& sock) const {
   } else {
     sock.set(zmq::sockopt::curve_serverkey, server_public_);
   }
-}
-
-std::string LinkSecurity::describe() const {
-  if (curve()) return role_ == Role::kServer ? fmt::format("CURVE, {} allowed client key(s)", allowed_.size()) : "CURVE";
-  return local_ ? "plain (stays on this machine)" : "plain (insecure=true: in the clear)";
 }
 
 // ------------------------------------------------------------------------------------ CurveGuard

@@ -63,15 +63,12 @@ class LinkSecurity {
   /// Sets the CURVE options on `sock` (before bind/connect); nothing for a plain link.
   void apply(zmq::socket_t& sock) const;
   const std::set<std::string>& allowed() const { return allowed_; }
-  std::string describe() const;  // "CURVE, 2 allowed clients" / "plain (loopback)" / "plain (insecure)"
 
  private:
   Role role_;
-  std::string node_;
   CurveKeyPair keys_;
   std::string server_public_;
   std::set<std::string> allowed_;
-  bool insecure_ = false, local_ = false;
 };
 
 /// The guard of a CURVE server socket: the ZAP handler of its ZeroMQ context
