@@ -5,19 +5,19 @@
 // DecodeError and live::Malformed are the clear errors the parsers promise. Anything else that
 // escapes (std::filesystem_error, std::out_of_range, bad_alloc, ...) is a finding: the harness
 // aborts, and libFuzzer saves the input.
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <spdlog/spdlog.h>
 #include <string>
 #include <string_view>
-#include <algorithm>
-#include <iterator>
-#include <vector>
-#include <spdlog/spdlog.h>
 #include <unistd.h>
+#include <vector>
 
 #include "messages/codec.hpp"
 #include "nodes/io/csv.hpp"
