@@ -154,6 +154,20 @@ std::vector<std::string> read_csv_header(std::FILE* f, const std::string& path, 
   }
 }
 
+namespace {
+// For the readers' constructors: one that throws runs no destructor, so the file is closed here
+// before the error goes on (every file refused while opening leaked a FILE before; fuzz/csv_fuzz).
+std::vector<std::string> read_header_or_close(std::FILE*& f, const std::string& path, std::string& rest, std::size_t& line) {
+  try {
+    return read_csv_header(f, path, rest, line);
+  } catch (...) {
+    std::fclose(f);
+    f = nullptr;
+    throw;
+  }
+}
+}  // namespace
+
 // ------------------------------------------------------------------------------------ CsvReader
 
 // The buffer starts small and grows to 1 MiB once a read fills it: most files a reader opens are
@@ -162,13 +176,7 @@ CsvReader::CsvReader(std::string path) : path_(std::move(path)), buf_(64 << 10),
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
   std::string rest;
-  try {
-    header_ = read_csv_header(file_, path_, rest, line_);
-  } catch (...) {
-    std::fclose(file_);  // no destructor runs after a throwing constructor (fuzz/csv_fuzz found the leak)
-    file_ = nullptr;
-    throw;
-  }
+  header_ = read_header_or_close(file_, path_, rest, line_);
   carry_.clear();
   // Put what was read past the header back in front of the buffer.
   if (rest.size() > buf_.size()) buf_.resize(rest.size());
@@ -263,13 +271,7 @@ bool CsvReader::next() {
 CsvChunker::CsvChunker(std::string path, std::size_t chunk_bytes) : path_(std::move(path)), chunk_bytes_(chunk_bytes) {
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw DataError(path_, fmt::format("cannot open ({})", std::strerror(errno)));
-  try {
-    header_ = read_csv_header(file_, path_, carry_, header_lines_);
-  } catch (...) {
-    std::fclose(file_);
-    file_ = nullptr;
-    throw;
-  }
+  header_ = read_header_or_close(file_, path_, carry_, header_lines_);
 }
 
 CsvChunker::~CsvChunker() {
