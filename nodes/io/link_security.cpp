@@ -223,7 +223,9 @@ void CurveGuard::read_monitor() {
   ++refused_n_;
   const std::string on = ev.size() > 1 ? ev[1].to_string() : "?";
   if (event == ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) {  // the value is an errno: the peer left mid-handshake
-    log_refusal(fmt::format("refused a peer on {}: the handshake broke off ({})", on, std::strerror(static_cast<int>(value))));
+    log_refusal(fmt::format("refused a peer on {}: the handshake broke off ({}); a peer without CURVE keys hangs up "
+                            "like this when it reads this end's greeting first",
+                            on, std::strerror(static_cast<int>(value))));
     return;
   }
   const char* why = value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH ? "it speaks no CURVE (no keys)"

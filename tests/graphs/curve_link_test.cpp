@@ -5,9 +5,12 @@
 // tcp link that can leave the machine is refused unless insecure=true.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fmt/format.h>
+#include <string>
 #include <sys/stat.h>
+#include <vector>
 
 #include "nodes/io/link_security.hpp"
 #include "nodes/zmq_sink.hpp"
@@ -82,7 +85,8 @@ TEST(CurveLink, TheRightKeyConnectsAndGivesThePlainRunsBytes) {
 }
 
 // The receiver waits `timeout_s` for a sender it allows; the refused one's messages never arrive.
-void expect_refused(const std::string& name, const std::string& sender_security, const std::string& logged) {
+// `logged`: the reasons the receiver may give, any one of them.
+void expect_refused(const std::string& name, const std::string& sender_security, const std::vector<std::string>& logged) {
   const auto& k = keys();
   const std::string dir = test::temp_dir("curve-" + name);
   fs::remove_all(dir + "/ds");
@@ -98,7 +102,8 @@ void expect_refused(const std::string& name, const std::string& sender_security,
   EXPECT_EQ(sender.wait(60), 70) << sender.text();  // its messages were never taken: unreachable
   EXPECT_EQ(receiver.wait(60), 70) << receiver.text();
   const std::string log = receiver.text();
-  EXPECT_NE(log.find(logged), std::string::npos) << log;
+  EXPECT_TRUE(std::any_of(logged.begin(), logged.end(), [&](const std::string& why) { return log.find(why) != std::string::npos; }))
+      << log;
   EXPECT_NE(log.find("refused a peer"), std::string::npos) << log;
   EXPECT_EQ(log.find("end of link"), std::string::npos) << log;  // not one of its messages got in
   EXPECT_EQ(log.find(" connected ("), std::string::npos) << log;  // not even its hello
@@ -108,11 +113,13 @@ void expect_refused(const std::string& name, const std::string& sender_security,
 TEST(CurveLink, AKeyNotInTheAllowListIsRefusedAndLogged) {
   const auto& k = keys();
   expect_refused("wrong-key", fmt::format("curve_key={} curve_server={}", k.key("mallory"), k.pub("receiver")),
-                 "with key " + k.public_key("mallory") + ": its key is not in the allow-list");
+                 {"with key " + k.public_key("mallory") + ": its key is not in the allow-list"});
 }
 
 TEST(CurveLink, ASenderWithoutKeysIsRefusedAndLogged) {
-  expect_refused("no-key", "", "it speaks no CURVE (no keys)");
+  // Both sides send their greeting at once: the receiver either reads the sender's mechanism first,
+  // or the sender sees CURVE in the receiver's greeting and hangs up before that (seen in CI).
+  expect_refused("no-key", "", {"it speaks no CURVE (no keys)", "the handshake broke off"});
 }
 
 TEST(CurveLink, APlainLinkThatCanLeaveTheMachineNeedsInsecure) {
