@@ -13,6 +13,9 @@
 #include <spdlog/spdlog.h>
 #include <thread>
 #include <unistd.h>
+#if defined(__SANITIZE_THREAD__)
+#include <sanitizer/tsan_interface.h>
+#endif
 
 #include "graphs/graph_check.hpp"
 #include "graphs/registry.hpp"
@@ -152,6 +155,32 @@ class Progress {
 
 // ------------------------------------------------------------------------------ the graph
 
+// Debian's libtbb is not built with TSan, so TSan cannot see that TBB hands a message from the
+// thread that put it to the thread whose body takes it (the scheduler's atomics are inside
+// libtbb.so). Each put marks the message's heap payload as released and each body marks it as
+// acquired: the happens-before TBB guarantees for that message, and no more. No-ops without TSan.
+inline void handed_over(const void* payload) {
+#if defined(__SANITIZE_THREAD__)
+  if (payload) __tsan_release(const_cast<void*>(payload));
+#endif
+}
+inline void taken_over(const void* payload) {
+#if defined(__SANITIZE_THREAD__)
+  if (payload) __tsan_acquire(const_cast<void*>(payload));
+#endif
+}
+inline void handed_over(const Envelope& e) { handed_over(e.payload.get()); }
+inline void taken_over(const Envelope& e) { taken_over(e.payload.get()); }
+// Likewise, what a body did happens before the wait_for_all that finds its graph quiet.
+struct BodyScope {
+  const flow::graph* g;
+  ~BodyScope() { handed_over(g); }
+};
+void wait_quiet(flow::graph& g) {
+  g.wait_for_all();
+  taken_over(&g);
+}
+
 struct SourceItem {
   std::size_t source = 0;
   bool end = false;
@@ -206,7 +235,10 @@ struct NodeRunner {
   std::string stage;
   Profile* profile = nullptr;
   MFNode::output_ports_type* ports = nullptr;
-  StampingEmitter emitter{[this](Envelope e) { std::get<0>(*ports).try_put(std::move(e)); }};
+  StampingEmitter emitter{[this](Envelope e) {
+    handed_over(e);
+    std::get<0>(*ports).try_put(std::move(e));
+  }};
 };
 
 /// Pulls one Source (a file of a recording, or a network link) from an input_node body.
@@ -242,6 +274,7 @@ struct SourceRunner {
       ended = true;
     }
     item.env.token = std::make_shared<ThrottleToken<SourceItem>>(throttle);
+    handed_over(item.env);
     return item;
   }
 };
@@ -302,7 +335,9 @@ struct Built {
 
 std::unique_ptr<MFNode> wrap(flow::graph& g, NodeRunner* r) {
   r->stage = "node " + r->node->type();
-  return std::make_unique<MFNode>(g, flow::serial, [r](const Envelope& e, MFNode::output_ports_type& ports) {
+  return std::make_unique<MFNode>(g, flow::serial, [r, gp = &g](const Envelope& e, MFNode::output_ports_type& ports) {
+    BodyScope body{gp};
+    taken_over(e);
     r->ports = &ports;
     Stopwatch w(r->profile, &r->stage);
     process_safely(*r->node, e, r->emitter);
@@ -321,7 +356,10 @@ SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   runner->throttle->limiter = b.limiters.back().get();
   b.throttles.push_back(runner->throttle);
   SourceRunner* raw = runner.get();
-  b.inputs.push_back(std::make_unique<flow::input_node<SourceItem>>(b.g, [raw](tbb::flow_control& fc) { return raw->next(fc); }));
+  b.inputs.push_back(std::make_unique<flow::input_node<SourceItem>>(b.g, [raw, gp = &b.g](tbb::flow_control& fc) {
+    BodyScope body{gp};
+    return raw->next(fc);
+  }));
   flow::make_edge(*b.inputs.back(), *b.limiters.back());
   b.source_runners.push_back(std::move(runner));
   return raw;
@@ -341,7 +379,9 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->order_stage = "order " + r->source->name();
   r->throttle = std::make_shared<Throttle<ChunkItem>>();
   ParallelRunner* p = r.get();
-  r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p](tbb::flow_control& fc) {
+  const flow::graph* gp = &b.g;
+  r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p, gp](tbb::flow_control& fc) {
+    BodyScope body{gp};
     ChunkItem item;
     if (p->ended) {
       fc.stop();
@@ -363,11 +403,14 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
     if (!more && item.raw->read_error.empty()) item.raw.reset();  // an empty end marker
     p->ended = item.last;
     item.token = std::make_shared<ThrottleToken<ChunkItem>>(p->throttle);
+    handed_over(item.raw.get());
     return item;
   });
   r->limiter = std::make_unique<ChunkLimiter>(b.g, in_flight);
   r->throttle->limiter = r->limiter.get();
-  r->parse = std::make_unique<flow::function_node<ChunkItem, ChunkItem>>(b.g, flow::unlimited, [p](ChunkItem item) {
+  r->parse = std::make_unique<flow::function_node<ChunkItem, ChunkItem>>(b.g, flow::unlimited, [p, gp](ChunkItem item) {
+    BodyScope body{gp};
+    taken_over(item.raw.get());
     if (item.raw) {
       Stopwatch w(p->profile, &p->parse_stage);
       try {
@@ -377,11 +420,14 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
       }
       item.raw.reset();
     }
+    handed_over(item.parsed.get());
     return item;
   });
   r->sequencer = std::make_unique<flow::sequencer_node<ChunkItem>>(b.g, [](const ChunkItem& c) { return c.index; });
   r->order = std::make_unique<flow::multifunction_node<ChunkItem, std::tuple<SourceItem>>>(
-      b.g, flow::serial, [p](const ChunkItem& item, auto& ports) {
+      b.g, flow::serial, [p, gp](const ChunkItem& item, auto& ports) {
+        BodyScope body{gp};
+        taken_over(item.parsed.get());
         std::vector<Envelope> out;
         {
           Stopwatch w(p->profile, &p->order_stage);
@@ -391,6 +437,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
           ++p->counters->envelopes;
           p->counters->read_by_type[Counters::slot(e.type())] += sample_count(e);
           e.token = item.token;
+          handed_over(e);
           std::get<0>(ports).try_put(SourceItem{p->merge_index, false, std::move(e)});
         }
         if (item.last) std::get<0>(ports).try_put(SourceItem{p->merge_index, true, Envelope{}});
@@ -540,7 +587,9 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   b->counters.dedupe = !chain;
   auto t0 = std::chrono::steady_clock::now();
   Counters* counters = &b->counters;
-  b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters](const Envelope& e) {
+  b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters, gp = &b->g](const Envelope& e) {
+    BodyScope body{gp};
+    taken_over(e);
     tally(*counters, e);
   });
 
@@ -633,10 +682,13 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       add_source(*b, std::move(link), 0, opt.in_flight_per_file);
       const StreamId offset = sources.size() > 1 ? (static_cast<StreamId>(li) + 1) << 48 : 0;
       // The link's envelopes are already merged streams: unwrap and pass on.
-      auto unwrap = std::make_unique<MergeNode>(b->g, flow::serial, [offset](const SourceItem& it, MergeNode::output_ports_type& p) {
+      auto unwrap = std::make_unique<MergeNode>(b->g, flow::serial, [offset, gp = &b->g](const SourceItem& it, MergeNode::output_ports_type& p) {
+        BodyScope body{gp};
         if (it.end) return;
+        taken_over(it.env);
         Envelope e = it.env;
         if (offset && e.header.stream != 0) e.header.stream = offset | (e.header.stream & ((StreamId{1} << 48) - 1));
+        handed_over(e);
         std::get<0>(p).try_put(std::move(e));
       });
       flow::make_edge(*b->limiters.back(), *unwrap);
@@ -651,11 +703,16 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       const std::size_t n_src = recs[r].sources.size();
       b->mergers.push_back(std::make_unique<StreamMerger>(next_stream++, recs[r], n_src));
       StreamMerger* merger = b->mergers.back().get();
-      auto merge = std::make_unique<MergeNode>(b->g, flow::serial, [merger](const SourceItem& it, MergeNode::output_ports_type& p) {
+      auto merge = std::make_unique<MergeNode>(b->g, flow::serial, [merger, gp = &b->g](const SourceItem& it, MergeNode::output_ports_type& p) {
+        BodyScope body{gp};
+        taken_over(it.env);
         if (it.end) merger->end(it.source);
         else merger->push(it.source, it.env);
         Envelope e;
-        while (merger->pop(e)) std::get<0>(p).try_put(std::move(e));
+        while (merger->pop(e)) {
+          handed_over(e);
+          std::get<0>(p).try_put(std::move(e));
+        }
       });
       for (std::size_t i = 0; i < n_src; ++i) {
         if (dynamic_cast<ParallelSource*>(recs[r].sources[i].get())) {
@@ -669,7 +726,10 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       if (n_src == 0) {
         // Nothing to read: the stream is just its header and end.
         Envelope e;
-        while (merger->pop(e)) std::get<0>(merge->output_ports()).try_put(e);
+        while (merger->pop(e)) {
+          handed_over(e);
+          std::get<0>(merge->output_ports()).try_put(e);
+        }
       }
       b->merges.push_back(std::move(merge));
     }
@@ -678,7 +738,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
     Progress progress(b->counters, b->streams, opt.progress_interval_s);
     for (auto& in : b->inputs) in->activate();
     for (auto& p : b->parallel) p->input->activate();
-    b->g.wait_for_all();
+    wait_quiet(b->g);
     // End of the run: finish nodes upstream first (each stream's in topological order, then the
     // shared ones), letting each one's output drain.
     for (std::size_t c = 0; c < b->chains.size(); ++c)
@@ -687,13 +747,13 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
         MFNode& node = *b->chain_nodes[c][i];
         r.ports = &node.output_ports();
         finish_safely(*r.node, r.emitter);
-        b->g.wait_for_all();
+        wait_quiet(b->g);
       }
     for (std::size_t i = 0; i < b->shared.size(); ++i) {
       NodeRunner& r = *b->shared[i];
       r.ports = &b->shared_nodes[i]->output_ports();
       finish_safely(*r.node, r.emitter);
-      b->g.wait_for_all();
+      wait_quiet(b->g);
     }
   }
   double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

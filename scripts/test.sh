@@ -22,6 +22,10 @@ while [ $# -gt 0 ]; do
 done
 jobs=$(nproc 2>/dev/null || echo 2)
 ./scripts/install-deps.sh
+# Sanitizer builds compile at -O1 without debug info: 30 % less build time than -O2 -g1, which is
+# what lets CI run both of them (docs/reliability.md). Reports still name the functions; for file
+# and line, rebuild with PR_SANITIZE_OPT="-O1 -g".
+opt=${PR_SANITIZE_OPT:--O1 -g0}
 
 # The concurrent tests TSan runs (ctest -R), and the targets they need.
 TSAN_TESTS='^(CurationGraph|MixedCurationGraph|DagGraph|FanIn|Tee|ZmqLink|LiveSource|LiveGraph|Replay|Shards|SlurmCurate|SlurmCluster|DatasetWriterLive|CurveLink)\.'
@@ -39,7 +43,7 @@ case $SANITIZE in
   address,undefined | undefined,address)
     dir=build-asan
     flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
-    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPR_BUILD_BENCHMARKS=OFF \
+    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="$opt -DNDEBUG" -DPR_BUILD_BENCHMARKS=OFF \
       -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
     cmake --build "$dir" -j"$jobs"
     filter=()
@@ -49,11 +53,11 @@ case $SANITIZE in
     ;;
   thread)
     dir=build-tsan
-    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPR_BUILD_BENCHMARKS=OFF \
+    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="$opt -DNDEBUG" -DPR_BUILD_BENCHMARKS=OFF \
       -DCMAKE_CXX_FLAGS="-fsanitize=thread" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
     cmake --build "$dir" -j"$jobs" --target "${TSAN_TARGETS[@]}"
     filter=(-R "$TSAN_TESTS")
-    export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/scripts/sanitizers/tsan.supp"
+    export TSAN_OPTIONS="halt_on_error=1:history_size=7:second_deadlock_stack=1:suppressions=$PWD/scripts/sanitizers/tsan.supp"
     ;;
   *)
     echo "test.sh: --sanitize takes address,undefined or thread, not '$SANITIZE'" >&2
@@ -61,10 +65,13 @@ case $SANITIZE in
     ;;
 esac
 
+echo "test.sh: $dir built in $SECONDS s (with the Debian packages' check)" >&2
 cd "$dir"
 # Tests that need Slurm start the single-node cluster themselves (scripts/slurm-cluster.sh);
 # it is stopped here, whatever the result.
 status=0
+started=$SECONDS
 ctest --output-on-failure -j"$jobs" --timeout 900 "${filter[@]}" || status=$?
+echo "test.sh: $dir tests ran in $((SECONDS - started)) s" >&2
 ../scripts/slurm-cluster.sh stop >/dev/null 2>&1 || true
 exit "$status"

@@ -13,6 +13,7 @@
 #include "graphs/registry.hpp"
 #include "nodes/algo/interpolate.hpp"
 #include "nodes/live/replay.hpp"
+#include "util/sanitizer.hpp"
 #include "util/scenario_util.hpp"
 #include "util/test_util.hpp"
 
@@ -546,7 +547,9 @@ TEST(Replay, DroppedAndJitteredOverIpc) {
   pull.set(zmq::sockopt::rcvtimeo, 200);
   pull.bind(ep);
   ReplayOptions o;
-  o.speed = 0;  // as fast as possible
+  // As fast as possible; under a sanitizer this test's receiver is slower than the sender, whose
+  // full queue then refuses messages (counted as could-not-send, as designed), so it is paced.
+  o.speed = test::under_sanitizer() ? 4 : 0;
   o.drop = 0.2;
   o.jitter_ms = 30;
   o.progress_s = 0;
