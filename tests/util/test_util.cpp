@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 #include <netinet/in.h>
+#include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -13,6 +14,15 @@
 #include "nodes/readers/stream_merger.hpp"
 
 namespace pr::test {
+
+namespace {
+// spdlog's registry is built by the first call that logs. In a test whose first log line comes
+// from a node's thread, another thread then reads the registry that thread built, ordered only by
+// the function-local static's guard inside libspdlog.so, which TSan cannot see (not built with
+// TSan). The product's main() sets its logger before starting any thread; here the registry is
+// built before main(), as there.
+[[maybe_unused]] const bool spdlog_registry_built = (spdlog::default_logger_raw(), true);
+}  // namespace
 
 std::string data_dir() {
   if (const char* d = std::getenv("PRIMEREACH_DATA")) return d;
