@@ -100,7 +100,10 @@ LiveSource::LiveSource(const Params& p)
     try {
       guard = guard_if_server(ctx, sock, security_, fmt::format("live_source {}", listen_));
       sock.bind(listen_);
-      b.set_value(sock.get(zmq::sockopt::last_endpoint));
+      // Set here, not by the constructor after ready.get(): run() below reads it as soon as a
+      // client says hello (a data race TSan found).
+      bound_ = sock.get(zmq::sockopt::last_endpoint);
+      b.set_value(bound_);
     } catch (const std::exception& e) {  // zmq::error_t, or the CURVE guard's own setup
       b.set_value(std::string("error: ") + e.what());
       return;
@@ -114,7 +117,6 @@ LiveSource::LiveSource(const Params& p)
     thread_.join();
     throw ConfigError(fmt::format("live_source: cannot bind {} ({})", listen_, ep.substr(7)));
   }
-  bound_ = ep;
   spdlog::info("live_source: listening on {} (idle timeout {} s)", bound_, idle_s_);
 }
 
