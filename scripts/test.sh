@@ -23,7 +23,7 @@ done
 jobs=$(nproc 2>/dev/null || echo 2)
 ./scripts/install-deps.sh
 # Sanitizer builds compile at -O1 without debug info: 30 % less build time than -O2 -g1, which is
-# what lets CI run both of them (docs/reliability.md). Reports still name the functions; for file
+# what lets CI run the ASan one beside the rest (docs/reliability.md). Reports still name the functions; for file
 # and line, rebuild with PR_SANITIZE_OPT="-O1 -g".
 opt=${PR_SANITIZE_OPT:--O1 -g0}
 
@@ -57,6 +57,8 @@ case $SANITIZE in
       -DCMAKE_CXX_FLAGS="-fsanitize=thread" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
     cmake --build "$dir" -j"$jobs" --target "${TSAN_TARGETS[@]}"
     filter=(-R "$TSAN_TESTS")
+    # history_size=7: the older access of a report keeps its stack, so that the suppressions that
+    # match TBB's own frames (tsan.supp) can see them.
     export TSAN_OPTIONS="halt_on_error=1:history_size=7:second_deadlock_stack=1:suppressions=$PWD/scripts/sanitizers/tsan.supp"
     ;;
   *)
