@@ -1,8 +1,11 @@
 #include "model/denoiser.hpp"
 
+#include <fmt/format.h>
+
 #include "model/fast_ops.hpp"
 
 #include <cctype>
+#include <cstdint>
 #include <cmath>
 #include <stdexcept>
 
@@ -91,22 +94,59 @@ nlohmann::json ModelConfig::to_json() const {
 }
 
 ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
+  // Integers only, in int's range: nlohmann would cast 1e30 or 3.7 to int without a word.
+  const auto integer = [&](const char* key) {
+    const nlohmann::json& v = j.at(key);
+    if (!v.is_number_integer() || v.get<std::int64_t>() < INT32_MIN || v.get<std::int64_t>() > INT32_MAX)
+      throw std::invalid_argument(fmt::format("config {} = {} is not an integer", key, v.dump().substr(0, 40)));
+    return static_cast<int>(v.get<std::int64_t>());
+  };
   ModelConfig c;
-  c.latent = j.at("latent");
-  c.layers = j.at("layers");
-  c.heads = j.at("heads");
-  c.ff = j.at("ff");
-  c.dropout = j.at("dropout");
-  c.text_dim = j.at("text_dim");
-  c.text_layers = j.at("text_layers");
-  c.text_heads = j.at("text_heads");
-  c.text_ff = j.at("text_ff");
-  c.max_text_tokens = j.at("max_text_tokens");
-  c.max_frames = j.at("max_frames");
+  c.latent = integer("latent");
+  c.layers = integer("layers");
+  c.heads = integer("heads");
+  c.ff = integer("ff");
+  if (!j.at("dropout").is_number()) throw std::invalid_argument("config dropout is not a number");
+  c.dropout = j.at("dropout").get<double>();
+  c.text_dim = integer("text_dim");
+  c.text_layers = integer("text_layers");
+  c.text_heads = integer("text_heads");
+  c.text_ff = integer("text_ff");
+  c.max_text_tokens = integer("max_text_tokens");
+  c.max_frames = integer("max_frames");
   c.condition = condition_from_name(j.at("condition"));
   c.time_to_arrival = j.value("time_to_arrival", false);  // absent in checkpoints before it existed
   c.injection = injection_from_name(j.value("injection", "add"));  // likewise
+  c.check();
   return c;
+}
+
+void ModelConfig::check() const {
+  const auto in = [](const char* what, long v, long lo, long hi) {
+    if (v < lo || v > hi) throw std::invalid_argument(fmt::format("config {} = {} is outside [{}, {}]", what, v, lo, hi));
+  };
+  in("latent", latent, 1, kMaxModelWidth);
+  in("layers", layers, 1, kMaxModelLayers);
+  in("heads", heads, 1, latent);
+  in("ff", ff, 1, 4 * kMaxModelWidth);
+  in("text_dim", text_dim, 1, kMaxModelWidth);
+  in("text_layers", text_layers, 0, kMaxModelLayers);
+  in("text_heads", text_heads, 1, text_dim);
+  in("text_ff", text_ff, 1, 4 * kMaxModelWidth);
+  in("max_text_tokens", max_text_tokens, 1, kMaxTextTokens);
+  in("max_frames", max_frames, 1, kMaxModelFrames);
+  if (latent % heads != 0) throw std::invalid_argument(fmt::format("config latent {} is not a multiple of heads {}", latent, heads));
+  if (text_dim % text_heads != 0)
+    throw std::invalid_argument(fmt::format("config text_dim {} is not a multiple of text_heads {}", text_dim, text_heads));
+  if (!(dropout >= 0 && dropout < 1)) throw std::invalid_argument(fmt::format("config dropout {} is outside [0, 1)", dropout));
+}
+
+double ModelConfig::stored_values_lower_bound(std::int64_t vocab) const {
+  const double d = latent, t = text_dim;
+  const double io = 2.0 * kFeatureDim * d + 2 * d * d + t * d;        // input/output process, time embedding, embed_text
+  const double decoder = layers * (8 * d * d + 2 * d * ff);           // self- and cross-attention, feed-forward
+  const double text = static_cast<double>(vocab) * t + text_layers * (4 * t * t + 2 * t * text_ff);
+  return io + decoder + text;
 }
 
 // ---------------------------------------------------------------------------------------------

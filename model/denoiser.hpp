@@ -47,8 +47,17 @@ struct ModelConfig {
   static ModelConfig small();      // a CPU size for tests and the demo
   static ModelConfig named(const std::string& size);  // "reference" | "small" | "tiny"
   nlohmann::json to_json() const;
+  /// Reads a config written by to_json and checks it (check()); throws std::invalid_argument.
   static ModelConfig from_json(const nlohmann::json& j);
+  /// Throws std::invalid_argument naming the first field out of range. The limits bound what a
+  /// checkpoint's metadata can make the loader allocate (docs/reliability.md, Limits).
+  void check() const;
+  /// A lower bound on the float32 values a checkpoint's EMA part holds for this config and a
+  /// vocabulary of `vocab` words (the weight matrices alone): a file smaller than 4× this cannot be
+  /// one, so its config is refused before the network is built.
+  double stored_values_lower_bound(std::int64_t vocab) const;
 };
+inline constexpr int kMaxModelWidth = 8192, kMaxModelLayers = 64, kMaxModelFrames = 20000, kMaxTextTokens = 1024;
 
 /// Lower-cased words and punctuation marks, with [CLS] … [SEP]; the vocabulary grows only when asked.
 class Tokenizer {

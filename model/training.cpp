@@ -340,55 +340,147 @@ void save_checkpoint(const std::string& path, const TrainingState& s, bool ema_o
   fs::rename(tmp, path);
 }
 
+namespace {
+
+// The shape and type of every tensor of a module, in order: what a loaded archive must match.
+// (libtorch's Module::load replaces a parameter with whatever the archive holds, of any shape.)
+std::vector<std::pair<std::string, torch::Tensor>> named_tensors(const torch::nn::Module& m) {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& p : m.named_parameters()) out.emplace_back(p.key(), p.value());
+  for (const auto& b : m.named_buffers()) out.emplace_back(b.key(), b.value());
+  return out;
+}
+
+std::string shape_text(c10::IntArrayRef sizes) { return fmt::format("[{}]", fmt::join(sizes.begin(), sizes.end(), ", ")); }
+
+std::string dtype_text(c10::ScalarType t) {
+  return t == torch::kFloat32 ? "float32" : t == torch::kFloat64 ? "float64" : c10::toString(t);
+}
+
+struct TensorLayout {
+  std::string name;
+  std::vector<std::int64_t> sizes;
+};
+
+std::vector<TensorLayout> layout_of(const torch::nn::Module& m) {
+  std::vector<TensorLayout> out;
+  for (const auto& [name, t] : named_tensors(m)) out.push_back({name, t.sizes().vec()});
+  return out;
+}
+
+// After Module::load: the same tensors as the config built, float32, finite.
+void check_loaded(const torch::nn::Module& m, const std::vector<TensorLayout>& built, const char* part) {
+  const auto loaded = named_tensors(m);
+  for (std::size_t i = 0; i < built.size(); ++i) {
+    const torch::Tensor& t = loaded[i].second;
+    if (t.sizes().vec() != built[i].sizes || t.scalar_type() != torch::kFloat32)
+      throw std::runtime_error(fmt::format("{} tensor {} is {} {}, the config needs float32 {}", part, built[i].name,
+                                           dtype_text(t.scalar_type()), shape_text(t.sizes()), shape_text(built[i].sizes)));
+    if (!torch::isfinite(t).all().item<bool>())
+      throw std::runtime_error(fmt::format("{} tensor {} holds NaN or infinite values", part, built[i].name));
+  }
+}
+
+// The optimiser's moments must have their parameter's shape (a resumed run steps with them).
+void check_optimizer(torch::optim::AdamW& opt) {
+  for (auto& group : opt.param_groups())
+    for (auto& p : group.params()) {
+      auto it = opt.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+      if (it == opt.state().end()) continue;
+      const auto& st = static_cast<const torch::optim::AdamWParamState&>(*it->second);
+      for (const torch::Tensor* m : {&st.exp_avg(), &st.exp_avg_sq()})
+        if (m->defined() && (m->sizes() != p.sizes() || m->scalar_type() != torch::kFloat32))
+          throw std::runtime_error(fmt::format("optimizer state of shape {} for a parameter of shape {}",
+                                               shape_text(m->sizes()), shape_text(p.sizes())));
+    }
+}
+
+torch::Tensor feature_statistic(torch::serialize::InputArchive& root, const char* key) {
+  torch::Tensor t;
+  root.read(key, t);
+  if (t.dim() != 1 || t.size(0) != kFeatureDim || t.scalar_type() != torch::kFloat32)
+    throw std::runtime_error(fmt::format("'{}' is {} {}, not float32 [{}]", key, dtype_text(t.scalar_type()),
+                                         shape_text(t.sizes()), kFeatureDim));
+  if (!torch::isfinite(t).all().item<bool>()) throw std::runtime_error(fmt::format("'{}' holds NaN or infinite values", key));
+  if (std::string(key) == "std" && !(t > 0).all().item<bool>()) throw std::runtime_error("'std' has a value that is not positive");
+  return t;
+}
+
+}  // namespace
+
+// Everything a checkpoint says is checked before it sizes anything: a damaged or hostile file is a
+// DataError naming it (exit 65), never an allocation the file does not justify (fuzz/checkpoint_fuzz.cpp).
 TrainingState load_checkpoint(const std::string& path, torch::Device device) {
-  if (!fs::exists(path)) throw std::runtime_error(path + ": no such checkpoint");
+  std::error_code ec;
+  const auto bytes = fs::file_size(path, ec);
+  if (ec) throw DataError(path, "no such checkpoint (" + ec.message() + ")");
   torch::serialize::InputArchive root;
   nlohmann::json meta;
   try {
     root.load_from(path, device);  // a checkpoint saved on another device loads onto this one
     c10::IValue m;
     root.read("meta", m);
+    if (!m.isString()) throw std::runtime_error("its meta is not text");
     meta = nlohmann::json::parse(m.toStringRef());
-    if (meta.value("format", "") != "primereach-checkpoint") throw std::runtime_error("not a primereach checkpoint");
+    if (!meta.is_object() || meta.value("format", "") != "primereach-checkpoint")
+      throw std::runtime_error("not a primereach checkpoint");
   } catch (const std::exception& e) {
-    throw std::runtime_error(path + ": not a readable checkpoint (" + std::string(e.what()).substr(0, 200) + ")");
+    throw DataError(path, "not a readable checkpoint (" + std::string(e.what()).substr(0, 200) + ")");
   }
   const auto version = [&](const char* key, int absent) {
     const nlohmann::json& v = meta.contains(key) ? meta[key] : nlohmann::json(absent);
     return v.is_number_integer() ? v.get<int>() : -1;
   };
   if (const int f = version("version", -1); f != kCheckpointFormat)
-    throw std::runtime_error(fmt::format("{}: checkpoint format version {}, this primereach reads version {}: "
-                                         "use the primereach that wrote it, or train again",
-                                         path, f, kCheckpointFormat));
+    throw DataError(path, fmt::format("checkpoint format version {}, this primereach reads version {}: "
+                                      "use the primereach that wrote it, or train again",
+                                      f, kCheckpointFormat));
   if (const int m = version("model_code", 1); m != kModelCode)
-    throw std::runtime_error(fmt::format("{}: model code version {}, this primereach's model code is version {}: the "
-                                         "weights belong to a different network; use the primereach that wrote it, "
-                                         "or train again",
-                                         path, m, kModelCode));
-  torch::Tensor mean, std;
-  root.read("mean", mean);
-  root.read("std", std);
-  TrainingState s = new_training_state(ModelConfig::from_json(meta.at("config")), Tokenizer::from_json(meta.at("tokenizer")),
-                                       mean, std, meta.value("lr", 1e-4), device);
-  torch::serialize::InputArchive model, ema, optim;
-  s.ema_only = meta.value("ema_only", false);
-  root.read("ema", ema);
-  s.ema->load(ema);
-  if (s.ema_only) {
-    copy_matching_parameters(*s.ema, *s.model);
-  } else {
-    root.read("model", model);
-    root.read("optimizer", optim);
-    s.model->load(model);
-    s.optimizer->load(optim);
+    throw DataError(path, fmt::format("model code version {}, this primereach's model code is version {}: the "
+                                      "weights belong to a different network; use the primereach that wrote it, "
+                                      "or train again",
+                                      m, kModelCode));
+  try {
+    const ModelConfig config = ModelConfig::from_json(meta.at("config"));
+    Tokenizer tokenizer = Tokenizer::from_json(meta.at("tokenizer"));
+    const double needed = 4 * config.stored_values_lower_bound(static_cast<std::int64_t>(tokenizer.size()));
+    if (needed > static_cast<double>(bytes))
+      throw std::runtime_error(fmt::format("its config describes a network of at least {:.0f} bytes of weights, the "
+                                           "file has {} bytes",
+                                           needed, bytes));
+    const nlohmann::json& step = meta.at("step");
+    if (!step.is_number_integer() || step.get<std::int64_t>() < 0) throw std::runtime_error("its step is not a count");
+    const nlohmann::json lr = meta.value("lr", nlohmann::json(1e-4));
+    if (!lr.is_number() || !(lr.get<double>() > 0 && lr.get<double>() < 1)) throw std::runtime_error("its lr is not in (0, 1)");
+    const torch::Tensor mean = feature_statistic(root, "mean"), std = feature_statistic(root, "std");
+    TrainingState s = new_training_state(config, std::move(tokenizer), mean, std, lr.get<double>(), device);
+    const auto built = layout_of(*s.ema);
+    torch::serialize::InputArchive model, ema, optim;
+    s.ema_only = meta.value("ema_only", false);
+    root.read("ema", ema);
+    s.ema->load(ema);
+    check_loaded(*s.ema, built, "ema");
+    if (s.ema_only) {
+      copy_matching_parameters(*s.ema, *s.model);
+    } else {
+      root.read("model", model);
+      root.read("optimizer", optim);
+      s.model->load(model);
+      check_loaded(*s.model, built, "model");
+      s.optimizer->load(optim);
+      check_optimizer(*s.optimizer);
+    }
+    s.model->to(device);
+    s.ema->to(device);
+    for (auto& p : s.ema->parameters()) p.set_requires_grad(false);
+    s.step = step.get<std::int64_t>();
+    s.info = meta.value("info", nlohmann::json::object());
+    return s;
+  } catch (const DataError&) {
+    throw;
+  } catch (const std::exception& e) {  // nlohmann's type errors, libtorch's c10::Error, the checks above
+    throw DataError(path, "not a usable checkpoint: " + std::string(e.what()).substr(0, 300));
   }
-  s.model->to(device);
-  s.ema->to(device);
-  for (auto& p : s.ema->parameters()) p.set_requires_grad(false);
-  s.step = meta.at("step");
-  s.info = meta.value("info", nlohmann::json::object());
-  return s;
 }
 
 torch::Tensor joints_from_normalised(const torch::Tensor& x, const TrainingState& s) {

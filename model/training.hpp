@@ -96,9 +96,11 @@ inline constexpr int kCheckpointFormat = 1, kModelCode = 1;
 /// the optimiser's state (a third of the size); it generates and can be fine-tuned from (--init)
 /// but not resumed.
 void save_checkpoint(const std::string& path, const TrainingState& state, bool ema_only = false);
-/// Reads a checkpoint; throws std::runtime_error naming the file when it is not one, or when its
-/// format or model-code version is not this build's (checkpoints from before the model-code field
-/// count as model code 1).
+/// Reads a checkpoint; throws DataError naming the file when it is not one, when its format or
+/// model-code version is not this build's (checkpoints from before the model-code field count as
+/// model code 1), or when what it says does not hold: a config out of range (ModelConfig::check) or
+/// larger than the file's bytes can hold, a tensor of another shape or type than the config's, NaN
+/// or infinite weights or statistics, optimiser moments that do not fit their parameters.
 TrainingState load_checkpoint(const std::string& path, torch::Device device = torch::kCPU);
 
 /// Normalised features → joints [.., N, 22, 3] with a state's statistics.

@@ -2,6 +2,7 @@
 // guidance, DDIM determinism, training, checkpoints and resuming, and DNO (dno.md).
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <gtest/gtest.h>
 
 #include "model/fast_ops.hpp"
@@ -294,6 +295,71 @@ TEST(Diffusion, CheckpointOfAnotherVersionIsRefusedClearly) {
   EXPECT_TRUE(test::contains(code_error, "code2.pt: model code version 2, this primereach's model code is version 1")) << code_error;
   // Before the field existed every checkpoint was model code 1: still loads.
   EXPECT_NO_THROW(load_checkpoint(dir + "/code-absent.pt"));
+}
+
+// What a checkpoint says is checked before it sizes anything, and what it holds must fit what it
+// says: each a DataError naming the file (the checkpoint fuzz harness's findings, docs/reliability.md).
+TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::none, items);
+  const std::string dir = test::temp_dir("ckpt-hostile");
+  // s's parts as save_checkpoint lays them out (EMA only), with the meta and tensors given.
+  auto write = [&](const std::string& name, const nlohmann::json& meta, const torch::nn::Module& ema_module,
+                   const torch::Tensor& mean, const torch::Tensor& std) {
+    torch::serialize::OutputArchive root, ema;
+    ema_module.save(ema);
+    root.write("ema", ema);
+    root.write("meta", c10::IValue(meta.dump()));
+    root.write("mean", mean);
+    root.write("std", std);
+    root.save_to(dir + "/" + name);
+    return dir + "/" + name;
+  };
+  const nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
+                               {"model_code", kModelCode},          {"config", s.config.to_json()},
+                               {"tokenizer", s.tokenizer.to_json()}, {"step", 0},
+                               {"ema_only", true}};
+  const auto mean = torch::zeros({kFeatureDim}), std = torch::ones({kFeatureDim});
+  EXPECT_NO_THROW(load_checkpoint(write("good.pt", meta, *s.ema, mean, std)));
+  const auto refusal = [&](const std::string& file) {
+    return test::error_of<DataError>([&] { load_checkpoint(file); }, "DataError");
+  };
+  // A config far larger than the file: refused before the network is built (64 layers of width
+  // 8192 would be ~69 GB of weights for model, EMA and optimiser).
+  nlohmann::json huge = meta;
+  huge["config"]["latent"] = 8192;
+  huge["config"]["layers"] = 64;
+  const std::string huge_error = refusal(write("huge.pt", huge, *s.ema, mean, std));
+  EXPECT_TRUE(test::contains(huge_error, "huge.pt: not a usable checkpoint: its config describes a network of at least")) << huge_error;
+  // A field out of range, a field of the wrong type.
+  nlohmann::json frames = meta;
+  frames["config"]["max_frames"] = 1'000'000'000;
+  const std::string frames_error = refusal(write("frames.pt", frames, *s.ema, mean, std));
+  EXPECT_TRUE(test::contains(frames_error, "frames.pt: not a usable checkpoint: config max_frames = 1000000000 is outside")) << frames_error;
+  nlohmann::json fractional = meta;
+  fractional["config"]["heads"] = 2.5;
+  EXPECT_TRUE(test::contains(refusal(write("heads.pt", fractional, *s.ema, mean, std)), "config heads = 2.5 is not an integer"));
+  nlohmann::json step = meta;
+  step["step"] = "many";
+  EXPECT_TRUE(test::contains(refusal(write("step.pt", step, *s.ema, mean, std)), "its step is not a count"));
+  // Weights of another network under this config's names.
+  ModelConfig wider = s.config;
+  wider.ff *= 2;
+  Denoiser other(wider, static_cast<std::int64_t>(s.tokenizer.size()));
+  const std::string shape_error = refusal(write("shape.pt", meta, *other, mean, std));
+  EXPECT_TRUE(test::contains(shape_error, "shape.pt: not a usable checkpoint: ema tensor")) << shape_error;
+  EXPECT_TRUE(test::contains(shape_error, "the config needs float32")) << shape_error;
+  // A NaN weight; statistics of the wrong shape or not positive.
+  TrainingState poisoned = tiny_state(Condition::none, items);
+  {
+    torch::NoGradGuard ng;
+    poisoned.ema->parameters()[0].view(-1)[0] = std::numeric_limits<float>::quiet_NaN();
+  }
+  EXPECT_TRUE(test::contains(refusal(write("nan.pt", meta, *poisoned.ema, mean, std)), "holds NaN or infinite values"));
+  EXPECT_TRUE(test::contains(refusal(write("mean.pt", meta, *s.ema, torch::zeros({12}), std)), "'mean' is float32 [12], not float32 [263]"));
+  EXPECT_TRUE(test::contains(refusal(write("std.pt", meta, *s.ema, mean, torch::zeros({kFeatureDim}))), "'std' has a value that is not positive"));
+  // Not there at all.
+  EXPECT_TRUE(test::contains(refusal(dir + "/absent.pt"), "absent.pt: no such checkpoint"));
 }
 
 TEST(Diffusion, ResumeContinuesIdentically) {
