@@ -13,7 +13,8 @@ option(PR_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(PR_BUILD_BENCHMARKS "Build Google Benchmark programs" ON)
 option(PR_BUILD_EXAMPLES "Build the examples" ON)
 # The libFuzzer harnesses (fuzz/, scripts/fuzz.sh): a clang build of the parsers alone, every
-# library instrumented for coverage and checked by ASan+UBSan; no libtorch, no tool, no tests.
+# library instrumented for coverage and checked by ASan+UBSan; no tool, no tests (libtorch only for
+# the checkpoint loader's harness, fuzz/CMakeLists.txt).
 option(PR_FUZZ "Build only the fuzz harnesses (clang)" OFF)
 if(PR_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
@@ -34,6 +35,10 @@ find_package(fmt REQUIRED)
 if(NOT PR_FUZZ)
   find_package(Torch REQUIRED)
 endif()
+# The checkpoint loader's container check (model/checkpoint_archive.hpp). By pkg-config: Debian's
+# libzip-config.cmake fails unless the zipcmp/zipmerge/ziptool binaries (package zip tools) are present.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 of datasets in evaluation results
 
@@ -55,7 +60,7 @@ file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
 list(APPEND PR_MODEL_SRC ${CMAKE_CURRENT_SOURCE_DIR}/nodes/generator.cpp)
 if(PR_MODEL_SRC AND NOT PR_FUZZ)
   add_library(pr_model STATIC ${PR_MODEL_SRC})
-  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES})
+  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP)
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.

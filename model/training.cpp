@@ -6,6 +6,7 @@
 #include <random>
 #include <spdlog/spdlog.h>
 
+#include "model/checkpoint_archive.hpp"
 #include "model/motion_torch.hpp"
 #include "nodes/bvh_reader.hpp"
 #include "nodes/eval/dataset_io.hpp"
@@ -414,6 +415,7 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
   std::error_code ec;
   const auto bytes = fs::file_size(path, ec);
   if (ec) throw DataError(path, "no such checkpoint (" + ec.message() + ")");
+  check_checkpoint_archive(path);  // before libtorch, which crashes on some damaged archives
   torch::serialize::InputArchive root;
   nlohmann::json meta;
   try {

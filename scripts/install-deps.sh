@@ -14,6 +14,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libpng-dev zlib1g-dev
+  libzip-dev                       # checkpoints: each zip member's CRC-32 checked before libtorch reads it
   libssl-dev                       # SHA-256 (dataset checksums in evaluation results)
   python3-zmq python3-msgpack      # examples/live_client_mps.py, examples/aria_gen2_bridge.py
   slurm-wlm munge                  # single-node Slurm cluster for the job-array tests (scripts/slurm-cluster.sh)

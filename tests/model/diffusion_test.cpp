@@ -362,6 +362,35 @@ TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
   EXPECT_TRUE(test::contains(refusal(dir + "/absent.pt"), "absent.pt: no such checkpoint"));
 }
 
+// libtorch 1.13 does not check the zip's CRC-32s and its TorchScript reader crashed (SIGSEGV in
+// ScriptTypeParser) on the fuzz harness's damaged checkpoint; the container is now checked first.
+TEST(Diffusion, ADamagedCheckpointIsADataErrorNamingTheFileAndTheMember) {
+  const std::string dir = test::temp_dir("ckpt-damaged");
+  // The input that crashed fuzz/checkpoint_fuzz.cpp: its first byte is the harness's mode.
+  std::ifstream in(std::string(PR_TESTDATA_DIR) + "/../../fuzz/corpus/checkpoint/segv-in-torchscript-reader", std::ios::binary);
+  ASSERT_TRUE(in);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::ofstream(dir + "/crashed.pt", std::ios::binary) << bytes.substr(1);
+  const std::string crash_error = test::error_of<DataError>([&] { load_checkpoint(dir + "/crashed.pt"); }, "DataError");
+  EXPECT_TRUE(test::contains(crash_error, "crashed.pt: not a readable checkpoint (its zip container: Zip archive inconsistent)"))
+      << crash_error;
+  // One flipped byte anywhere in a tensor's data: named, with the member.
+  TrainingState s = tiny_state();
+  save_checkpoint(dir + "/good.pt", s, true);
+  std::ifstream good(dir + "/good.pt", std::ios::binary);
+  std::string file((std::istreambuf_iterator<char>(good)), std::istreambuf_iterator<char>());
+  const std::size_t at = file.size() / 2;  // tensors are most of the file
+  file[at] = static_cast<char>(file[at] ^ 0x5a);
+  std::ofstream(dir + "/flipped.pt", std::ios::binary) << file;
+  const std::string flip_error = test::error_of<DataError>([&] { load_checkpoint(dir + "/flipped.pt"); }, "DataError");
+  EXPECT_TRUE(test::contains(flip_error, "flipped.pt: not a readable checkpoint (zip member good.pt/data/")) << flip_error;
+  EXPECT_TRUE(test::contains(flip_error, "CRC error")) << flip_error;
+  // Cut short.
+  std::ofstream(dir + "/truncated.pt", std::ios::binary) << file.substr(0, file.size() / 3);
+  EXPECT_TRUE(test::contains(test::error_of<DataError>([&] { load_checkpoint(dir + "/truncated.pt"); }, "DataError"),
+                             "truncated.pt: not a readable checkpoint (its zip container:"));
+}
+
 TEST(Diffusion, ResumeContinuesIdentically) {
   const auto items = toy_corpus();
   const Schedule sch = Schedule::cosine(50);

@@ -1,0 +1,162 @@
+// The checkpoint loader (model::load_checkpoint) on damaged and hostile checkpoints.
+//
+// The input's first byte picks how the rest is used:
+//   even: the rest is the checkpoint file itself (libtorch's zip archive and pickles, then ours);
+//   odd:  the rest is the checkpoint's metadata JSON, written with a good micro model's tensors
+//         into a well-formed archive. libtorch checks the zip's CRCs, so byte mutations of a whole
+//         file rarely reach past the archive; this way every input reaches our own checks (config
+//         ranges, the size bound, shapes, finiteness, versions).
+// The only error the loader promises is a DataError naming the file. A checkpoint that loads must
+// then run one forward pass: what the loader accepts, the model can use.
+//
+// Built in C++17 (clang 14 cannot compile Debian's libtorch 1.13 headers as C++20), with the
+// model sources it needs (fuzz/CMakeLists.txt). Seeds: PR_FUZZ_WRITE_SEEDS=DIR checkpoint_fuzz
+// writes one of each kind to DIR and exits (fuzz/corpus/checkpoint holds them).
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <spdlog/spdlog.h>
+#include <sstream>
+#include <string>
+#include <torch/torch.h>
+#include <unistd.h>
+
+#include "model/training.hpp"
+#include "nodes/io/csv.hpp"  // DataError
+
+namespace {
+
+using namespace pr;
+using namespace pr::model;
+
+// Small enough that a whole released checkpoint fits the fuzz inputs' limit (64 KiB).
+ModelConfig micro_config() {
+  ModelConfig c;
+  c.latent = 4;
+  c.layers = 1;
+  c.heads = 2;
+  c.ff = 4;
+  c.dropout = 0;
+  c.text_dim = 4;
+  c.text_layers = 1;
+  c.text_heads = 2;
+  c.text_ff = 4;
+  c.max_text_tokens = 8;
+  c.max_frames = 16;
+  c.condition = Condition::object_location;
+  return c;
+}
+
+struct Base {
+  TrainingState state;
+  std::string path;  // this process's scratch checkpoint
+};
+
+Base& base() {
+  static Base b = [] {
+    Tokenizer tok;
+    tok.extend({"the person picks the cup"});
+    Base out{new_training_state(micro_config(), tok, torch::zeros({kFeatureDim}), torch::ones({kFeatureDim}), 1e-4,
+                                torch::kCPU),
+             ""};
+    const char* shm = std::filesystem::exists("/dev/shm") ? "/dev/shm" : "/tmp";
+    out.path = std::string(shm) + "/primereach-fuzz-checkpoint-" + std::to_string(::getpid()) + ".pt";
+    return out;
+  }();
+  return b;
+}
+
+nlohmann::json base_meta() {
+  const TrainingState& s = base().state;
+  return {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},   {"model_code", kModelCode},
+          {"config", s.config.to_json()},     {"tokenizer", s.tokenizer.to_json()}, {"step", 7},
+          {"info", nlohmann::json::object()}, {"lr", 1e-4},                      {"ema_only", false}};
+}
+
+// The base model's parts with `meta` as the metadata text: all of them (the resumable path), or the
+// EMA weights alone (a released checkpoint).
+void write_archive(const std::string& path, const std::string& meta, bool all_parts) {
+  const TrainingState& s = base().state;
+  torch::serialize::OutputArchive root, model, ema, optim;
+  s.ema->save(ema);
+  root.write("ema", ema);
+  if (all_parts) {
+    s.model->save(model);
+    s.optimizer->save(optim);
+    root.write("model", model);
+    root.write("optimizer", optim);
+  }
+  root.write("meta", c10::IValue(meta));
+  root.write("mean", s.mean);
+  root.write("std", s.std);
+  root.save_to(path);
+}
+
+void write_bytes(const std::string& path, const char* data, std::size_t size) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(data, static_cast<std::streamsize>(size));
+  if (!out) std::abort();  // the harness's own failure
+}
+
+void use(TrainingState& s) {
+  torch::NoGradGuard ng;
+  s.ema->eval();
+  const std::int64_t n = std::min<std::int64_t>(4, s.config.max_frames);
+  auto tokens = tokenize(s.tokenizer, {"the person picks the cup"}, s.config.max_text_tokens);
+  Conditioning c;
+  c.text = s.ema->encode_text(tokens);
+  c.text_pad = tokens.pad;
+  c.frame_pad = torch::zeros({1, n}, torch::kBool);
+  if (condition_dim(s.config.condition) > 0) c.cond = torch::zeros({1, condition_dim(s.config.condition)});
+  const auto out = s.ema->forward(torch::zeros({1, n, kFeatureDim}), torch::ones({1}, torch::kInt64), c);
+  if (out.sizes() != torch::IntArrayRef({1, n, kFeatureDim})) std::abort();
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  spdlog::set_level(spdlog::level::off);
+  torch::set_num_threads(1);
+  if (const char* dir = std::getenv("PR_FUZZ_WRITE_SEEDS")) {
+    std::filesystem::create_directories(dir);
+    const std::string file = std::string(dir) + "/whole-checkpoint", meta = std::string(dir) + "/meta-json";
+    nlohmann::json released = base_meta();
+    released["ema_only"] = true;
+    write_archive(base().path, released.dump(), false);  // small enough for libFuzzer's inputs
+    std::ifstream in(base().path, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream(file, std::ios::binary) << '\0' << bytes;
+    std::ofstream(meta, std::ios::binary) << '\1' << base_meta().dump();
+    std::filesystem::remove(base().path);
+    std::fprintf(stderr, "wrote %s (%zu bytes) and %s\n", file.c_str(), bytes.size() + 1, meta.c_str());
+    std::exit(0);
+  }
+  // Load a good checkpoint once: libtorch's lazily made registries are not taken for leaks.
+  write_archive(base().path, base_meta().dump(), true);
+  TrainingState s = load_checkpoint(base().path);
+  use(s);
+  std::filesystem::remove(base().path);
+  return 0;
+}
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  if (size == 0) return 0;
+  const std::string& path = base().path;
+  const char* rest = reinterpret_cast<const char*>(data + 1);
+  if (data[0] % 2 == 0)
+    write_bytes(path, rest, size - 1);
+  else
+    write_archive(path, std::string(rest, size - 1), true);
+  try {
+    TrainingState s = load_checkpoint(path);
+    use(s);
+  } catch (const DataError&) {
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "checkpoint: an exception the loader does not promise: %s\n", e.what());
+    std::abort();
+  }
+  std::filesystem::remove(path);
+  return 0;
+}
