@@ -116,6 +116,10 @@ void use(TrainingState& s) {
 
 }  // namespace
 
+// libtorch allocates thousands of small blocks per load: ASan's default 30-frame stack for each
+// was a quarter of the time. Shorter allocation stacks (the crash's own stack stays whole).
+extern "C" const char* __asan_default_options() { return "malloc_context_size=4"; }
+
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   spdlog::set_level(spdlog::level::off);
   torch::set_num_threads(1);
