@@ -91,7 +91,7 @@ target_link_libraries(primereach PRIVATE pr_graphs pr_viewer CLI11::CLI11 ${CMAK
 
 if(PR_MODEL_SRC)
   file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)
-  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp app/live_cmd.cpp)
+  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp app/live_cmd.cpp app/stop_signals.cpp)
   target_link_libraries(primereach-model PRIVATE pr_graphs pr_model CLI11::CLI11 ${CMAKE_DL_LIBS})
   add_dependencies(primereach primereach-model)
 endif()

@@ -2,10 +2,8 @@
 // discards and sequences out as they happen, and a dataset that grows on disk while it runs.
 // Built into both binaries: with --checkpoint the graph has a generator, so primereach hands the
 // command to primereach-model.
-#include <csignal>
 #include <cstdlib>
 #include <cstring>
-#include <pthread.h>
 #include <malloc.h>
 #include <filesystem>
 #include <thread>
@@ -15,33 +13,12 @@
 #include "app/cli.hpp"
 #include "app/live_cmd.hpp"
 #include "app/run_cmd.hpp"
+#include "app/stop_signals.hpp"
 #include "nodes/live_source.hpp"
 
 namespace pr::cli {
 
 namespace {
-
-// SIGINT/SIGTERM end the session cleanly (open streams flushed, the index written); a second
-// one ends the process at once. The signals are blocked in every thread (called before any starts,
-// so all inherit the mask) and taken by one thread in sigwait: no handler runs inside a node, and
-// a signal cannot be left pending on a thread asleep in a library (as under TSan, which delivers
-// a signal only when its thread next enters an intercepted call).
-void stop_on_signals() {
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
-  std::thread([set] {
-    int sig = 0;
-    if (sigwait(&set, &sig) != 0) return;
-    spdlog::info("live: {}: ending the session", strsignal(sig));
-    LiveSource::request_stop();
-    if (sigwait(&set, &sig) != 0) return;
-    spdlog::warn("live: a second {}: exiting now", strsignal(sig));
-    std::_Exit(128 + sig);
-  }).detach();
-}
 
 std::string num(double v) { return fmt::format("{}", v); }
 
@@ -161,7 +138,8 @@ void add_live(CLI::App& app, int& rc) {
       }
       std::filesystem::create_directories(a->out);
       GraphSpec spec = live_graph(*a);
-      stop_on_signals();
+      // SIGINT/SIGTERM end the session cleanly (open streams flushed, the index written).
+      StopSignals signals("live", [] { LiveSource::request_stop(); });
       // A session runs for hours with many threads allocating: two malloc arenas keep the heap
       // from spreading over one arena per thread that happened to allocate (RSS then depends on
       // scheduling, not on the work).

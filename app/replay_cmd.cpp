@@ -1,13 +1,13 @@
 // primereach replay — plays recordings into a live receiver as protocol clients, one PUSH socket
 // and one thread per recording (one headset each), paced by capture time (nodes/live/replay.hpp).
 #include <atomic>
-#include <csignal>
 #include <fstream>
 #include <thread>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "app/cli.hpp"
+#include "app/stop_signals.hpp"
 #include "graphs/registry.hpp"
 #include "nodes/io/csv.hpp"
 #include "nodes/live/replay.hpp"
@@ -15,10 +15,6 @@
 namespace pr::cli {
 
 namespace {
-
-std::atomic<bool> g_stop{false};
-
-extern "C" void on_stop_signal(int) { g_stop.store(true); }
 
 struct ReplayArgs {
   std::string format;
@@ -29,6 +25,10 @@ struct ReplayArgs {
 };
 
 int run_replay(const ReplayArgs& a) {
+  // SIGINT/SIGTERM end every stream cleanly: each sends bye and drains. First, before any reader
+  // or stream starts a thread.
+  std::atomic<bool> stop{false};
+  StopSignals signals("replay", [&stop] { stop.store(true); });
   live::ReplayOptions o = a.options;
   if (!o.profile.empty() && a.batch_given && o.batch_ms != 100)
     spdlog::warn("replay: --batch-ms is ignored with --profile {} (its batch period is 100 ms)", o.profile);
@@ -45,14 +45,6 @@ int run_replay(const ReplayArgs& a) {
   for (const auto& s : sources) recordings.push_back(s.recording);
   const auto ids = live::stream_ids(recordings, a.stream);
 
-  // SIGINT/SIGTERM end every stream cleanly: each sends bye and drains.
-  g_stop.store(false);
-  struct sigaction sa {};
-  sa.sa_handler = on_stop_signal;
-  sigemptyset(&sa.sa_mask);
-  struct sigaction old_int {}, old_term {};
-  sigaction(SIGINT, &sa, &old_int);
-  sigaction(SIGTERM, &sa, &old_term);
 
   spdlog::info("replay: {} stream{} to {} (speed {}{}{})", ids.size(), ids.size() == 1 ? "" : "s", a.to,
                o.speed > 0 ? fmt::format("{}", o.speed) : std::string("max"),
@@ -64,7 +56,7 @@ int run_replay(const ReplayArgs& a) {
     threads.emplace_back([&, i] {
       try {
         live::ReplayStream s(sources[i].open, ids[i], a.to, o);
-        results[i] = s.run(g_stop);
+        results[i] = s.run(stop);
       } catch (const std::exception& e) {
         results[i].stream = ids[i];
         results[i].error = fmt::format("replay {}: {}", ids[i], e.what());
@@ -73,8 +65,6 @@ int run_replay(const ReplayArgs& a) {
     });
   }
   for (auto& t : threads) t.join();
-  sigaction(SIGINT, &old_int, nullptr);
-  sigaction(SIGTERM, &old_term, nullptr);
 
   int rc = kOk;
   nlohmann::json report;

@@ -354,6 +354,55 @@ TEST(LiveGraph, SigtermEndsTheSessionCleanly) {
   EXPECT_TRUE(fs::exists(run.out + "/live_counters.json"));
 }
 
+/// Waits until `path` holds `what` (true) or timeout_s pass (false).
+bool log_holds(const std::string& path, const std::string& what, double timeout_s) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
+    if (test::read_text(path).find(what) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+// replay and live take SIGINT/SIGTERM the same way (app/stop_signals.hpp): the first stops cleanly.
+TEST(LiveGraph, SigintStopsAReplayWithByeAndTheReceiverEndsTheStream) {
+  LiveRun run("replay-sigint");
+  auto recs = recordings("live-a", 1, 40);
+  Process receiver(fmt::format("live --listen {} --out {} --events-jsonl {}", run.ep, run.out, run.jsonl),
+                   run.dir + "/live.log");
+  const std::string report = run.dir + "/replay.json", log = run.dir + "/replay.log";
+  Process client(fmt::format("replay --format adt {} --to {} --speed 1 --report {}", recs[0], run.ep, report), log);
+  ASSERT_TRUE(log_holds(run.dir + "/live.log", "joined", 30)) << test::read_text(run.dir + "/live.log");
+  client.signal(SIGINT);
+  ASSERT_EQ(client.wait(30), 0) << test::read_text(log);
+  EXPECT_TRUE(test::contains(test::read_text(log), "replay: Interrupt: stopping")) << test::read_text(log);
+  const json r = json::parse(test::read_text(report));
+  ASSERT_EQ(r["streams"].size(), 1u);
+  EXPECT_TRUE(r["streams"][0]["stopped"].get<bool>());
+  EXPECT_FALSE(r["streams"][0].contains("error")) << r.dump();
+  // The receiver saw the stream end (bye) and still runs; SIGTERM ends it cleanly.
+  EXPECT_TRUE(log_holds(run.dir + "/live.log", "left", 10)) << test::read_text(run.dir + "/live.log");
+  receiver.signal(SIGTERM);
+  ASSERT_EQ(receiver.wait(30), 0) << test::read_text(run.dir + "/live.log");
+  EXPECT_TRUE(test::contains(test::read_text(run.dir + "/live.log"), "live: Terminated: stopping"));
+  EXPECT_TRUE(fs::exists(run.out + "/live_counters.json"));
+}
+
+// A second signal does not wait: here the first one's bye cannot be delivered (nobody listens),
+// so the replay would linger 5 s; SIGTERM after SIGINT exits at once with 128 + 15.
+TEST(LiveGraph, ASecondSignalEndsAReplayAtOnce) {
+  LiveRun run("replay-second-signal");
+  auto recs = recordings("live-a", 1, 40);
+  const std::string log = run.dir + "/replay.log";
+  Process client(fmt::format("replay --format adt {} --to {} --speed 1", recs[0], run.ep), log);
+  ASSERT_TRUE(log_holds(log, "stream", 30)) << test::read_text(log);
+  client.signal(SIGINT);
+  ASSERT_TRUE(log_holds(log, "replay: Interrupt: stopping", 10)) << test::read_text(log);
+  client.signal(SIGTERM);
+  EXPECT_EQ(client.wait(3), 128 + SIGTERM) << test::read_text(log);
+  EXPECT_TRUE(test::contains(test::read_text(log), "replay: a second Terminated: exiting now")) << test::read_text(log);
+}
+
 /// A python3 with pyzmq and msgpack (Debian's python3-zmq, python3-msgpack), or "".
 std::string python_with_zmq() {
   for (const char* py : {"/usr/bin/python3", "python3"})
