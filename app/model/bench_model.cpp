@@ -1,7 +1,17 @@
 // primereach bench model — the denoiser's speed at the reference and the small size: ms per
-// forward (batch 1 and 32, N frames), s per guided 50-step sample, and s and peak memory per DNO
-// iteration and per full L_opt generation.
+// forward (batch 1 and 32, N frames), s per guided 50-step sample, s and peak memory per DNO
+// iteration and per full L_opt generation, and s per training step (batch 64, L_simple + L_joint).
+//
+// `--compare OTHER` runs another build's `bench model` and this one's alternately, A B A B, as
+// child processes with the same options, and prints each figure's medians and the ratio B / A
+// (B = this build), with the largest difference between the two builds' guided samples from the
+// same seed. Figures of different runs of this machine vary by up to 50 %: only ratios measured
+// side by side mean anything (docs/benchmarks.md).
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
 #include <fmt/format.h>
 #include <fstream>
 #include <iostream>
@@ -13,6 +23,11 @@
 #include "app/model/common.hpp"
 #include "model/dno.hpp"
 #include "model/training.hpp"
+#include "nodes/io/npy.hpp"
+
+#include <cstdlib>
+#include <filesystem>
+#include <unistd.h>
 
 namespace pr::model_cli {
 namespace {
@@ -48,10 +63,28 @@ double median_seconds(F&& f, int min_runs, double budget_s) {
 
 struct BenchArgs {
   std::vector<std::string> sizes{"reference", "small"};
-  std::string json;
+  std::string json, motion_out, compare;
   int frames = 150, threads = 0, dno_steps = 10, dno_iters = 40, dno_batch = 8;
+  int train_batch = 64, train_frames = 196, rounds = 2;
   bool quick = false;
 };
+
+// A fine-tuning corpus of smooth random motions, train_frames + 1 frames each (the features
+// of a sequence hold one frame more than its joints): timing needs shapes, not meaning.
+std::vector<model::MotionItem> bench_corpus(int n, int frames) {
+  torch::manual_seed(7);
+  std::vector<model::MotionItem> items;
+  for (int i = 0; i < n; ++i) {
+    model::MotionItem m;
+    m.id = "bench" + std::to_string(i);
+    m.caption = "The person moves across and picks an object.";
+    auto ramp = torch::linspace(0, 1, frames + 1).unsqueeze(1) * torch::randn({1, model::kFeatureDim});
+    m.features = (0.1 * ramp + 0.05 * torch::randn({frames + 1, model::kFeatureDim})).to(torch::kFloat32);
+    m.conditions = 0.3 * torch::randn({201});
+    items.push_back(m);
+  }
+  return items;
+}
 
 nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
   model::ModelConfig cfg = model::ModelConfig::named(size);
@@ -88,13 +121,19 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
       r[b == 1 ? "forward_b1_ms" : "forward_b32_ms"] = 1000 * s1;
       std::cerr << fmt::format("bench model {}: forward batch {} N {}: {:.1f} ms\n", size, b, N, 1000 * s1);
     }
+    torch::manual_seed(11);  // the same noise in every build: --motion-out compares the motions
     auto c = conditioning(1);
     model::Guided g(net, sch, c, 2.5);
     auto z = torch::randn({1, N, model::kFeatureDim});
     const double t0 = now_s();
-    model::ddpm_sample(g.fn(), sch, z);
+    const torch::Tensor motion = model::ddpm_sample(g.fn(), sch, z).contiguous();
     r["sample_s"] = now_s() - t0;
     std::cerr << fmt::format("bench model {}: guided 50-step sample: {:.2f} s\n", size, r["sample_s"].get<double>());
+    if (!a.motion_out.empty()) {
+      const std::string path = a.motion_out + "." + size + ".npy";
+      write_npy_f32(path, {static_cast<std::size_t>(N), static_cast<std::size_t>(model::kFeatureDim)}, motion.data_ptr<float>());
+      r["motion_npy"] = path;
+    }
   }
   // DNO: targets somewhere in front of the start pose; the weights are untrained, so no early stop.
   auto dno_run = [&](std::int64_t b, int steps, int iters) {
@@ -136,7 +175,124 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
                              "({:.1f} s per sequence), peak {:.0f} MB\n",
                              size, iters, a.dno_steps, a.dno_batch, sf, sf / a.dno_batch, mbf);
   }
+  {
+    // Last, as it changes the weights. One optimisation step as fine-tuning takes it: batch 64
+    // whole sequences of N ≤ 196 frames, L_simple + L_joint through g, AdamW, the EMA update.
+    const int batch = a.quick ? 8 : a.train_batch;
+    const auto items = bench_corpus(batch, a.train_frames);
+    model::TrainOptions o;
+    o.batch = batch;
+    o.max_frames = a.train_frames;
+    o.random_crop = false;
+    o.joint_loss = true;
+    o.seed = 5;
+    const double s1 = median_seconds([&] { model::train_step(s, items, o, sch); }, a.quick ? 1 : 3, a.quick ? 0.5 : 10.0);
+    r["train_batch"] = batch;
+    r["train_frames"] = a.train_frames;
+    r["train_step_s"] = s1;
+    std::cerr << fmt::format("bench model {}: training step, batch {} × {} frames, L_simple + L_joint: {:.2f} s\n", size,
+                             batch, a.train_frames, s1);
+  }
   return r;
+}
+
+// The figures --compare puts side by side (a build that lacks one shows "—").
+const std::vector<std::pair<const char*, const char*>> kCompared = {
+    {"forward_b1_ms", "forward b1 (ms)"},       {"forward_b32_ms", "forward b32 (ms)"},
+    {"sample_s", "guided 50-step sample (s)"},   {"dno_iter_s", "L_opt iteration, K steps (s)"},
+    {"dno_iter50_s", "L_opt iteration, 50 steps (s)"}, {"dno_full_s", "L_opt generation per seq. (s)"},
+    {"train_step_s", "training step (s)"}};
+
+std::string quoted(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? std::nan("") : v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+// The options a build's `bench model` knows (an older build may lack the newer ones).
+std::string bench_help(const std::string& bin) {
+  std::string out;
+  if (FILE* f = ::popen((quoted(bin) + " bench model --help 2>/dev/null").c_str(), "r")) {
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, f)) out.append(buf, n);
+    ::pclose(f);
+  }
+  return out;
+}
+
+// This binary, for the B side: /proc/self/exe (primereach-model when `primereach` handed over).
+std::string self_binary() { return std::filesystem::read_symlink("/proc/self/exe").string(); }
+
+int compare_builds(const BenchArgs& a) {
+  const std::string other = a.compare, self = self_binary();
+  if (!std::filesystem::exists(other)) throw std::invalid_argument("--compare: no such binary " + other);
+  const std::string dir = fmt::format("{}/primereach-bench-compare-{}", std::filesystem::temp_directory_path().string(), ::getpid());
+  std::filesystem::create_directories(dir);
+  std::string common = fmt::format(" bench model --frames {} --threads {} --dno-steps {} --dno-iters {} --dno-batch {} --sizes",
+                                   a.frames, a.threads, a.dno_steps, a.dno_iters, a.dno_batch);
+  for (const auto& size : a.sizes) common += " " + quoted(size);
+  if (a.quick) common += " --quick";
+  const std::map<char, std::string> help = {{'A', bench_help(other)}, {'B', bench_help(self)}};
+  // side -> round -> figures; A is the other build, B this one.
+  std::map<char, std::vector<nlohmann::json>> runs;
+  for (int round = 1; round <= a.rounds; ++round)
+    for (char side : {'A', 'B'}) {
+      const std::string bin = side == 'A' ? other : self;
+      const std::string json = fmt::format("{}/{}{}.json", dir, side, round), motion = fmt::format("{}/{}{}", dir, side, round);
+      std::string cmd = quoted(bin) + common + " --json " + quoted(json);
+      if (help.at(side).find("--motion-out") != std::string::npos) cmd += " --motion-out " + quoted(motion);
+      if (help.at(side).find("--train-batch") != std::string::npos)
+        cmd += fmt::format(" --train-batch {} --train-frames {}", a.train_batch, a.train_frames);
+      spdlog::info("bench model --compare: round {} of {}, {} ({})", round, a.rounds, side, bin);
+      if (std::system((cmd + " >/dev/null").c_str()) != 0)
+        throw std::runtime_error("--compare: this failed: " + cmd);
+      std::ifstream in(json);
+      runs[side].push_back(nlohmann::json::parse(in));
+    }
+  std::cout << fmt::format("\nbench model --compare: A = {}, B = {} (this build); {} rounds, A B A B; N = {}, {} thread(s)\n",
+                           other, self, a.rounds, a.frames, a.threads);
+  for (const auto& size : a.sizes) {
+    std::cout << fmt::format("\n{}:\n\n| figure | A per round | B per round | A median | B median | B / A |\n|---|---|---|---|---|---|\n", size);
+    for (const auto& [key, label] : kCompared) {
+      std::vector<double> va, vb;
+      for (const auto& r : runs['A'])
+        if (r.contains(size) && r[size].contains(key)) va.push_back(r[size][key].get<double>());
+      for (const auto& r : runs['B'])
+        if (r.contains(size) && r[size].contains(key)) vb.push_back(r[size][key].get<double>());
+      const auto list = [](const std::vector<double>& v) {
+        if (v.empty()) return std::string("—");
+        std::string t;
+        for (double x : v) t += (t.empty() ? "" : ", ") + fmt::format("{:.4g}", x);
+        return t;
+      };
+      const double ma = median_of(va), mb = median_of(vb);
+      std::cout << fmt::format("| {} | {} | {} | {} | {} | {} |\n", label, list(va), list(vb),
+                               va.empty() ? "—" : fmt::format("{:.4g}", ma), vb.empty() ? "—" : fmt::format("{:.4g}", mb),
+                               va.empty() || vb.empty() ? "—" : fmt::format("**{:.3f}**", mb / ma));
+    }
+    // The same seed's guided sample from each build (first round): the largest difference.
+    const auto motion_path = [&](char side) {
+      const auto& r = runs[side].front();
+      return r.contains(size) && r[size].contains("motion_npy") ? r[size]["motion_npy"].get<std::string>() : std::string();
+    };
+    const std::string pa = motion_path('A'), pb = motion_path('B');
+    if (!pa.empty() && !pb.empty()) {
+      const NpyArray ma = read_npy(pa), mb = read_npy(pb);
+      double worst = ma.data.size() == mb.data.size() ? 0 : std::numeric_limits<double>::infinity();
+      for (std::size_t i = 0; i < ma.data.size() && i < mb.data.size(); ++i)
+        worst = std::max(worst, std::abs(ma.data[i] - mb.data[i]));
+      std::cout << fmt::format("\nthe same seed's guided sample, A against B: largest difference {:.3g} (features, float32)\n", worst);
+    } else {
+      std::cout << "\nthe same seed's guided sample: not compared (a build without --motion-out)\n";
+    }
+  }
+  std::filesystem::remove_all(dir);
+  return kOk;
 }
 
 }  // namespace
@@ -152,7 +308,18 @@ void add_bench_model(CLI::App& bench, int& rc) {
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = all cores)");
   cmd->add_flag("--quick", a->quick, "short runs (a smoke test, not figures)");
   cmd->add_option("--json", a->json, "also write the figures as JSON");
+  cmd->add_option("--train-batch", a->train_batch, "training step: batch size")->capture_default_str();
+  cmd->add_option("--train-frames", a->train_frames, "training step: frames per sequence")->capture_default_str();
+  cmd->add_option("--motion-out", a->motion_out, "write each size's guided sample (fixed seed) as PREFIX.SIZE.npy");
+  cmd->add_option("--compare", a->compare,
+                  "another build's primereach or primereach-model: run it and this one alternately (A B A B) "
+                  "and print the ratios");
+  cmd->add_option("--rounds", a->rounds, "--compare: rounds of A then B")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->callback([a, &rc] {
+    if (!a->compare.empty()) {
+      rc = run_reporting("bench model --compare", [&] { return compare_builds(*a); });
+      return;
+    }
     const BlasCheck blas = warn_if_blas_slow();
     setup_device("cpu", a->threads);
     torch::manual_seed(1);
@@ -161,14 +328,17 @@ void add_bench_model(CLI::App& bench, int& rc) {
     std::cout << fmt::format("\nbench model: N = {} frames, {} libtorch thread(s), BLAS {} ({:.0f} GFLOP/s)\n\n", a->frames,
                              at::get_num_threads(), blas.library, blas.gflops);
     std::cout << "| size | params (M) | forward b1 (ms) | forward b32 (ms) | guided sample (s) | DNO iter, K steps (s) | "
-                 "DNO iter, 50 steps (s) | L_opt generation per seq. (s) | peak (MB) |\n|---|---|---|---|---|---|---|---|---|\n";
+                 "DNO iter, 50 steps (s) | L_opt generation per seq. (s) | peak (MB) | training step (s) |\n"
+                 "|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& [size, r] : all.items())
-      std::cout << fmt::format("| {} | {:.2f} | {:.1f} | {:.1f} | {:.2f} | {:.2f} (K={}) | {:.2f} | {:.1f} ({}×{} steps, batch {}) | {:.0f} |\n",
+      std::cout << fmt::format("| {} | {:.2f} | {:.1f} | {:.1f} | {:.2f} | {:.2f} (K={}) | {:.2f} | {:.1f} ({}×{} steps, batch {}) | {:.0f} | "
+                               "{:.2f} (batch {} × {}) |\n",
                                size, r["denoiser_parameters_m"].get<double>(), r["forward_b1_ms"].get<double>(),
                                r["forward_b32_ms"].get<double>(), r["sample_s"].get<double>(), r["dno_iter_s"].get<double>(),
                                r["dno_steps"].get<int>(), r["dno_iter50_s"].get<double>(), r["dno_full_s"].get<double>(),
                                r["dno_iters"].get<int>(), r["dno_steps"].get<int>(), r["dno_batch"].get<int>(),
-                               r["dno_peak_mb"].get<double>());
+                               r["dno_peak_mb"].get<double>(), r["train_step_s"].get<double>(), r["train_batch"].get<int>(),
+                               r["train_frames"].get<int>());
     if (!a->json.empty()) std::ofstream(a->json) << all.dump(2) << "\n";
     rc = kOk;
   });
