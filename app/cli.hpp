@@ -15,6 +15,16 @@ inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
 /// ConfigError and std::invalid_argument 64, DataError 65, anything else 70.
 int report_errors(const std::string& what, const std::function<int()>& body);
 
+/// A link node's CURVE parameters from a command's options (nodes/io/link_security.hpp): this end's
+/// key pair, its peers (`peers_param`: "curve_allow" on a receiving end, "curve_server" on a
+/// sending end) and `insecure`; options left empty are not set.
+inline void set_link_security(Params& p, const std::string& key, const char* peers_param, const std::string& peers,
+                              bool insecure) {
+  if (!key.empty()) p.set("curve_key", key);
+  if (!peers.empty()) p.set(peers_param, peers);
+  if (insecure) p.set("insecure", "true");
+}
+
 /// The data path: --data, else $PRIMEREACH_DATA, else ../shared/data.
 std::string default_data_dir();
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <fmt/format.h>
 
+#include "app/cli.hpp"  // set_link_security
 #include "nodes/mixed_reader.hpp"
 
 #include "nodes/node.hpp"
@@ -132,18 +133,14 @@ GraphSpec curation_graph(const CurateOptions& o) {
     Params p;
     p.set("endpoint", o.send);
     if (!o.sender_name.empty()) p.set("name", o.sender_name);
-    if (!o.curve_key.empty()) p.set("curve_key", o.curve_key);
-    if (!o.curve_server.empty()) p.set("curve_server", o.curve_server);
-    if (o.insecure) p.set("insecure", "true");
+    cli::set_link_security(p, o.curve_key, "curve_server", o.curve_server, o.insecure);
     part.nodes.push_back({"zmq_sink", p});
   } else {
     Params p;
     p.set("endpoint", o.receive);
     if (o.senders != 1) p.set("producers", fmt::format("{}", o.senders));
     if (o.sender_timeout_s >= 0) p.set("peer_timeout_s", num(o.sender_timeout_s));
-    if (!o.curve_key.empty()) p.set("curve_key", o.curve_key);
-    if (!o.curve_allow.empty()) p.set("curve_allow", o.curve_allow);
-    if (o.insecure) p.set("insecure", "true");
+    cli::set_link_security(p, o.curve_key, "curve_allow", o.curve_allow, o.insecure);
     part.nodes.push_back({"zmq_source", p});
     // The tail after the split point is format-independent.
     bool after = false;

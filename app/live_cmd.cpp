@@ -32,9 +32,7 @@ GraphSpec live_graph(const LiveArgs& a) {
   GraphSpec g;
   Params src;
   src.set("listen", a.listen);
-  if (!a.curve_key.empty()) src.set("curve_key", a.curve_key);
-  if (!a.curve_allow.empty()) src.set("curve_allow", a.curve_allow);
-  if (a.insecure) src.set("insecure", "true");
+  set_link_security(src, a.curve_key, "curve_allow", a.curve_allow, a.insecure);
   src.set("idle_s", num(a.idle_s));
   src.set("queue", fmt::format("{}", a.queue));
   src.set("progress_s", num(a.progress_s));
@@ -62,10 +60,8 @@ GraphSpec live_graph(const LiveArgs& a) {
     Params pub;
     if (!a.publish.empty()) {
       pub.set("publish", a.publish);
-      const std::string allow = a.publish_allow.empty() ? a.curve_allow : a.publish_allow;
-      if (!a.curve_key.empty()) pub.set("curve_key", a.curve_key);
-      if (!allow.empty()) pub.set("curve_allow", allow);
-      if (a.insecure) pub.set("insecure", "true");
+      set_link_security(pub, a.curve_key, "curve_allow", a.publish_allow.empty() ? a.curve_allow : a.publish_allow,
+                        a.insecure);
     }
     if (!a.jsonl.empty()) pub.set("jsonl", a.jsonl);
     g.nodes.push_back({"live_publisher", pub});

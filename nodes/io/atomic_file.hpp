@@ -6,8 +6,10 @@
 
 namespace pr {
 
-/// Writes `bytes` to `path` atomically (temp file, fsync, rename). Throws std::runtime_error.
-void write_file_atomic(const std::string& path, std::string_view bytes);
+/// Writes `bytes` to `path` atomically (temp file, rename). The temp file is created with `mode`
+/// (less the umask), so a private file (0600: a secret key) is never readable by others, not even
+/// half-written. Throws OutputError naming the file.
+void write_file_atomic(const std::string& path, std::string_view bytes, unsigned mode = 0644);
 
 /// A temp name next to `path`, unique within this process.
 std::string temp_name_for(const std::string& path);

@@ -6,7 +6,6 @@
 #include <fmt/format.h>
 #include <fstream>
 #include <spdlog/spdlog.h>
-#include <sys/stat.h>
 #include <zmq_addon.hpp>
 
 #include "nodes/io/atomic_file.hpp"
@@ -28,16 +27,11 @@ std::pair<std::string, std::string> write_curve_keys(const std::string& dir, con
   fs::create_directories(dir);
   const std::string key = (fs::path(dir) / (name + ".key")).string(), pub = (fs::path(dir) / (name + ".pub")).string();
   const std::string head = fmt::format("# primereach CURVE keys '{}' (primereach keys generate)\n", name);
-  // The secret file is made private before its contents are written, then renamed into place.
-  const std::string tmp = key + ".partial";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    ::chmod(tmp.c_str(), 0600);
-    out << head << "# the key pair of this end of a link: keep it secret\npublic = " << k.public_key
-        << "\nsecret = " << k.secret_key << "\n";
-    if (!out.flush()) throw std::runtime_error(tmp + ": cannot write");
-  }
-  fs::rename(tmp, key);
+  // The secret file is private from its creation (mode 0600), before its contents are written.
+  write_file_atomic(key,
+                    head + "# the key pair of this end of a link: keep it secret\npublic = " + k.public_key +
+                        "\nsecret = " + k.secret_key + "\n",
+                    0600);
   write_file_atomic(pub, head + "# the public key: give it to the other end of the link\npublic = " + k.public_key + "\n");
   return {key, pub};
 }
