@@ -254,8 +254,10 @@ int compare_builds(const BenchArgs& a) {
       std::ifstream in(json);
       runs[side].push_back(nlohmann::json::parse(in));
     }
-  std::cout << fmt::format("\nbench model --compare: A = {}, B = {} (this build); {} rounds, A B A B; N = {}, {} thread(s)\n",
-                           other, self, a.rounds, a.frames, a.threads);
+  std::cout << fmt::format("\nbench model --compare: A = {}, B = {} (this build); {} rounds, A B A B; N = {}; libtorch "
+                           "threads: {}{}\n",
+                           other, self, a.rounds, a.frames, a.threads > 0 ? std::to_string(a.threads) : "all cores",
+                           a.quick ? "; --quick (short runs: a smoke test, not figures)" : "");
   for (const auto& size : a.sizes) {
     std::cout << fmt::format("\n{}:\n\n| figure | A per round | B per round | A median | B median | B / A |\n|---|---|---|---|---|---|\n", size);
     for (const auto& [key, label] : kCompared) {
