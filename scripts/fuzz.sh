@@ -74,7 +74,9 @@ for name in "${HARNESSES[@]}"; do
   cov=$(grep -ao 'cov: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
   ft=$(grep -ao 'ft: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
   files=$(find "$BUILD/corpus/$name" -type f | wc -l)
-  found=$(find "$BUILD/findings" -name "$name-*" -type f | wc -l)
+  # slow-unit-* are inputs that once took over 10 s of wall time (a busy or niced machine): kept to
+  # look at, not findings; a real hang is a timeout-* (-timeout).
+  found=$(find "$BUILD/findings" -name "$name-*" ! -name "$name-slow-unit-*" -type f | wc -l)
   printf '%-14s %12s %9s %7s %7s %7s %8s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" "$files" "$found"
   [ "$found" -eq 0 ] || status=1
 done
