@@ -2,8 +2,6 @@
 // discards and sequences out as they happen, and a dataset that grows on disk while it runs.
 // Built into both binaries: with --checkpoint the graph has a generator, so primereach hands the
 // command to primereach-model.
-#include <cstdlib>
-#include <cstring>
 #include <malloc.h>
 #include <filesystem>
 #include <thread>

@@ -45,7 +45,6 @@ int run_replay(const ReplayArgs& a) {
   for (const auto& s : sources) recordings.push_back(s.recording);
   const auto ids = live::stream_ids(recordings, a.stream);
 
-
   spdlog::info("replay: {} stream{} to {} (speed {}{}{})", ids.size(), ids.size() == 1 ? "" : "s", a.to,
                o.speed > 0 ? fmt::format("{}", o.speed) : std::string("max"),
                o.profile.empty() ? "" : ", profile " + o.profile, o.loop > 1 ? fmt::format(", {} loops", o.loop) : "");
