@@ -325,7 +325,7 @@ TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
     return test::error_of<DataError>([&] { load_checkpoint(file); }, "DataError");
   };
   // A config far larger than the file: refused before the network is built (64 layers of width
-  // 8192 would be ~69 GB of weights for model, EMA and optimiser).
+  // 8192 would be ~138 GB of float32 weights, twice over for the model and its EMA copy).
   nlohmann::json huge = meta;
   huge["config"]["latent"] = 8192;
   huge["config"]["layers"] = 64;
