@@ -83,15 +83,9 @@ std::string edge_label(const KindSet& flowing, const KindSet& added) {
 std::string to_dot(const GraphSpec& spec) {
   const PortReport r = analyse_ports(spec);
   const Registry& reg = Registry::instance();
-  std::vector<std::vector<std::string>> messages(spec.nodes.size());
-  // Messages start with the element's place: give each to its element.
-  for (const auto* list : {&r.errors, &r.warnings})
-    for (const auto& m : *list)
-      for (std::size_t i = 0; i < spec.nodes.size(); ++i)
-        if (m.rfind(element_where(spec, i) + ": " + element_label(spec.nodes[i]), 0) == 0) {
-          messages[i].push_back(m);
-          break;
-        }
+  // Each element's own messages (matching every message against every element's place was
+  // quadratic: the graph_spec fuzzer's 9 KB input of 550 elements took 0.26 s, twice that 3.3×).
+  const std::vector<std::vector<std::string>>& messages = r.notes;
 
   std::ostringstream o;
   o << "digraph primereach {\n"

@@ -233,6 +233,7 @@ PortReport analyse_ports(const GraphSpec& spec) {
   r.checked.assign(n, false);
   r.failed.assign(n, false);
   r.warned.assign(n, false);
+  r.notes.assign(n, {});
   const Topology t = topology(spec);
   std::vector<const Ports*> ports(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -297,12 +298,14 @@ PortReport analyse_ports(const GraphSpec& spec) {
                                     element_label(node), join(groups, ", ", " and "), upstream_text(spec, t, i));
       if (!fixes.empty()) msg += "; put " + join(fixes, ", ", " and ") + " before it";
       r.errors.push_back(msg);
+      r.notes[i].push_back(msg);
       r.failed[i] = true;
     }
     for (const auto& [g, why] : p->wants) {
       if (!(r.in[i] & g).empty()) continue;
       r.warnings.push_back(fmt::format("{}: {}: no {} reaches it {}: {}", element_where(spec, i), element_label(node),
                                        group_text(g), upstream_text(spec, t, i), why));
+      r.notes[i].push_back(r.warnings.back());
       r.warned[i] = true;
     }
   }

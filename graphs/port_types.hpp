@@ -101,6 +101,7 @@ struct PortReport {
   std::vector<std::string> warnings;  // unmet wants
   std::vector<bool> failed;      // per node: it has an error
   std::vector<bool> warned;      // per node: it has a warning
+  std::vector<std::vector<std::string>> notes;  // per node: its errors, then its warnings
   /// What can flow on edge from → to: out[from].
   const KindSet& on_edge(const EdgeSpec& e) const { return out.at(e.from); }
 };
