@@ -3,9 +3,9 @@
 // The input's first byte picks how the rest is used:
 //   even: the rest is the checkpoint file itself (libtorch's zip archive and pickles, then ours);
 //   odd:  the rest is the checkpoint's metadata JSON, written with a good micro model's tensors
-//         into a well-formed archive. libtorch checks the zip's CRCs, so byte mutations of a whole
-//         file rarely reach past the archive; this way every input reaches our own checks (config
-//         ranges, the size bound, shapes, finiteness, versions).
+//         into a well-formed archive. The loader checks the zip's CRCs first, so byte mutations of
+//         a whole file rarely get past the container; this way every input reaches the checks after
+//         it (config ranges, the size bound, shapes, finiteness, versions).
 // The only error the loader promises is a DataError naming the file. A checkpoint that loads must
 // then run one forward pass: what the loader accepts, the model can use.
 //
@@ -18,7 +18,6 @@
 #include <filesystem>
 #include <fstream>
 #include <spdlog/spdlog.h>
-#include <sstream>
 #include <string>
 #include <torch/torch.h>
 #include <unistd.h>
@@ -79,19 +78,8 @@ nlohmann::json base_meta() {
 // EMA weights alone (a released checkpoint).
 void write_archive(const std::string& path, const std::string& meta, bool all_parts) {
   const TrainingState& s = base().state;
-  torch::serialize::OutputArchive root, model, ema, optim;
-  s.ema->save(ema);
-  root.write("ema", ema);
-  if (all_parts) {
-    s.model->save(model);
-    s.optimizer->save(optim);
-    root.write("model", model);
-    root.write("optimizer", optim);
-  }
-  root.write("meta", c10::IValue(meta));
-  root.write("mean", s.mean);
-  root.write("std", s.std);
-  root.save_to(path);
+  write_checkpoint_archive(path, meta, *s.ema, s.mean, s.std, all_parts ? s.model.get() : nullptr,
+                           all_parts ? s.optimizer.get() : nullptr);
 }
 
 void write_bytes(const std::string& path, const char* data, std::size_t size) {

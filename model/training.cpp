@@ -317,27 +317,36 @@ StepLoss train_step(TrainingState& s, const std::vector<MotionItem>& items, cons
   return {loss.total.item<double>(), loss.simple.item<double>(), loss.joint.item<double>()};
 }
 
-void save_checkpoint(const std::string& path, const TrainingState& s, bool ema_only) {
-  torch::serialize::OutputArchive root, model, ema, optim;
-  s.ema->save(ema);
-  root.write("ema", ema);
-  if (!ema_only) {
-    s.model->save(model);
-    s.optimizer->save(optim);
-    root.write("model", model);
-    root.write("optimizer", optim);
+void write_checkpoint_archive(const std::string& path, const std::string& meta, const torch::nn::Module& ema,
+                              const torch::Tensor& mean, const torch::Tensor& std, const torch::nn::Module* model,
+                              const torch::optim::Optimizer* optimizer) {
+  torch::serialize::OutputArchive root, model_part, ema_part, optim_part;
+  ema.save(ema_part);
+  root.write("ema", ema_part);
+  if (model) {
+    model->save(model_part);
+    root.write("model", model_part);
   }
+  if (optimizer) {
+    optimizer->save(optim_part);
+    root.write("optimizer", optim_part);
+  }
+  root.write("meta", c10::IValue(meta));
+  root.write("mean", mean);
+  root.write("std", std);
+  root.save_to(path);
+}
+
+void save_checkpoint(const std::string& path, const TrainingState& s, bool ema_only) {
   nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
                          {"model_code", kModelCode}, {"config", s.config.to_json()},
                          {"tokenizer", s.tokenizer.to_json()}, {"step", s.step}, {"info", s.info},
                          {"lr", s.optimizer->param_groups()[0].options().get_lr()},
                          {"ema_only", ema_only || s.ema_only}};
-  root.write("meta", c10::IValue(meta.dump()));
-  root.write("mean", s.mean.cpu());
-  root.write("std", s.std.cpu());
   if (fs::path(path).has_parent_path()) fs::create_directories(fs::path(path).parent_path());
   const std::string tmp = temp_name_for(path);
-  root.save_to(tmp);
+  write_checkpoint_archive(tmp, meta.dump(), *s.ema, s.mean.cpu(), s.std.cpu(), ema_only ? nullptr : s.model.get(),
+                           ema_only ? nullptr : s.optimizer.get());
   fs::rename(tmp, path);
 }
 

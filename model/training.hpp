@@ -96,6 +96,12 @@ inline constexpr int kCheckpointFormat = 1, kModelCode = 1;
 /// the optimiser's state (a third of the size); it generates and can be fine-tuned from (--init)
 /// but not resumed.
 void save_checkpoint(const std::string& path, const TrainingState& state, bool ema_only = false);
+/// The archive save_checkpoint writes (not atomically), from its parts: the metadata text, the EMA
+/// weights, the statistics, and the raw weights and optimiser state when given. Also for the tests
+/// and the fuzz harness, which write checkpoints of other versions or with contents that do not fit.
+void write_checkpoint_archive(const std::string& path, const std::string& meta, const torch::nn::Module& ema,
+                              const torch::Tensor& mean, const torch::Tensor& std, const torch::nn::Module* model = nullptr,
+                              const torch::optim::Optimizer* optimizer = nullptr);
 /// Reads a checkpoint; throws DataError naming the file when it is not one, when its format or
 /// model-code version is not this build's (checkpoints from before the model-code field count as
 /// model code 1), or when what it says does not hold: a config out of range (ModelConfig::check) or

@@ -273,17 +273,7 @@ TEST(Diffusion, CheckpointOfAnotherVersionIsRefusedClearly) {
     in.read("meta", m);
     nlohmann::json meta = nlohmann::json::parse(m.toStringRef());
     if (value) meta[key] = *value; else meta.erase(key);
-    torch::serialize::OutputArchive root, model, ema, optim;
-    s.model->save(model);
-    s.ema->save(ema);
-    s.optimizer->save(optim);
-    root.write("model", model);
-    root.write("ema", ema);
-    root.write("optimizer", optim);
-    root.write("meta", c10::IValue(meta.dump()));
-    root.write("mean", s.mean);
-    root.write("std", s.std);
-    root.save_to(out);
+    write_checkpoint_archive(out, meta.dump(), *s.ema, s.mean, s.std, s.model.get(), s.optimizer.get());
   };
   const nlohmann::json two = 2;
   rewrite(dir + "/format2.pt", "version", &two);
@@ -306,13 +296,7 @@ TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
   // s's parts as save_checkpoint lays them out (EMA only), with the meta and tensors given.
   auto write = [&](const std::string& name, const nlohmann::json& meta, const torch::nn::Module& ema_module,
                    const torch::Tensor& mean, const torch::Tensor& std) {
-    torch::serialize::OutputArchive root, ema;
-    ema_module.save(ema);
-    root.write("ema", ema);
-    root.write("meta", c10::IValue(meta.dump()));
-    root.write("mean", mean);
-    root.write("std", std);
-    root.save_to(dir + "/" + name);
+    write_checkpoint_archive(dir + "/" + name, meta.dump(), ema_module, mean, std);
     return dir + "/" + name;
   };
   const nlohmann::json meta = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
