@@ -23,7 +23,7 @@ done
 jobs=$(nproc 2>/dev/null || echo 2)
 ./scripts/install-deps.sh
 # Sanitizer builds compile at -O1 without debug info: 30 % less build time than -O2 -g1, which is
-# what lets CI run the ASan one beside the rest (docs/reliability.md). Reports still name the functions; for file
+# what lets CI run both of them (docs/reliability.md). Reports still name the functions; for file
 # and line, rebuild with PR_SANITIZE_OPT="-O1 -g".
 opt=${PR_SANITIZE_OPT:--O1 -g0}
 
