@@ -67,6 +67,9 @@ struct BenchArgs {
   int frames = 150, threads = 0, dno_steps = 10, dno_iters = 40, dno_batch = 8;
   int train_batch = 64, train_frames = 196, rounds = 2;
   bool quick = false;
+  // Which parts run (--only): all by default; one alone is what a profiler wants (docs/benchmarks.md).
+  std::vector<std::string> only{"forward", "sample", "dno", "train"};
+  bool runs(const char* part) const { return std::find(only.begin(), only.end(), part) != only.end(); }
 };
 
 // A fine-tuning corpus of smooth random motions, train_frames + 1 frames each (the features
@@ -111,7 +114,7 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
   nlohmann::ordered_json r;
   r["denoiser_parameters_m"] = net->denoiser_parameters() / 1e6;
   const double budget = a.quick ? 0.5 : 3.0;
-  {
+  if (a.runs("forward")) {
     torch::NoGradGuard ng;
     for (std::int64_t b : {1, 32}) {
       auto c = conditioning(b);
@@ -121,6 +124,9 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
       r[b == 1 ? "forward_b1_ms" : "forward_b32_ms"] = 1000 * s1;
       std::cerr << fmt::format("bench model {}: forward batch {} N {}: {:.1f} ms\n", size, b, N, 1000 * s1);
     }
+  }
+  if (a.runs("sample")) {
+    torch::NoGradGuard ng;
     torch::manual_seed(11);  // the same noise in every build: --motion-out compares the motions
     auto c = conditioning(1);
     model::Guided g(net, sch, c, 2.5);
@@ -153,7 +159,7 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
     model::optimise_noise(net, sch, conditioning(b), torch::randn({b, N, model::kFeatureDim}), t, o);
     return std::pair<double, double>{now_s() - t0, peak_memory_mb()};
   };
-  {
+  if (a.runs("dno")) {
     auto [s1, mb1] = dno_run(1, a.dno_steps, 1);
     r["dno_steps"] = a.dno_steps;
     r["dno_iter_s"] = s1;
@@ -175,7 +181,7 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
                              "({:.1f} s per sequence), peak {:.0f} MB\n",
                              size, iters, a.dno_steps, a.dno_batch, sf, sf / a.dno_batch, mbf);
   }
-  {
+  if (a.runs("train")) {
     // Last, as it changes the weights. One optimisation step as fine-tuning takes it: batch 64
     // whole sequences of N ≤ 196 frames, L_simple + L_joint through g, AdamW, the EMA update.
     const int batch = a.quick ? 8 : a.train_batch;
@@ -246,6 +252,8 @@ int compare_builds(const BenchArgs& a) {
       const std::string json = fmt::format("{}/{}{}.json", dir, side, round), motion = fmt::format("{}/{}{}", dir, side, round);
       std::string cmd = quoted(bin) + common + " --json " + quoted(json);
       if (help.at(side).find("--motion-out") != std::string::npos) cmd += " --motion-out " + quoted(motion);
+      if (a.only.size() < 4 && help.at(side).find("--only") != std::string::npos)  // an older build runs every part
+        for (const auto& part : a.only) cmd += " --only " + part;
       if (help.at(side).find("--train-batch") != std::string::npos)
         cmd += fmt::format(" --train-batch {} --train-frames {}", a.train_batch, a.train_frames);
       spdlog::info("bench model --compare: round {} of {}, {} ({})", round, a.rounds, side, bin);
@@ -312,6 +320,8 @@ void add_bench_model(CLI::App& bench, int& rc) {
   cmd->add_option("--json", a->json, "also write the figures as JSON");
   cmd->add_option("--train-batch", a->train_batch, "training step: batch size")->capture_default_str();
   cmd->add_option("--train-frames", a->train_frames, "training step: frames per sequence")->capture_default_str();
+  cmd->add_option("--only", a->only, "run only these parts: forward, sample, dno, train (a profiler's run)")
+      ->check(CLI::IsMember({"forward", "sample", "dno", "train"}));
   cmd->add_option("--motion-out", a->motion_out, "write each size's guided sample (fixed seed) as PREFIX.SIZE.npy");
   cmd->add_option("--compare", a->compare,
                   "another build's primereach or primereach-model: run it and this one alternately (A B A B) "
@@ -332,15 +342,24 @@ void add_bench_model(CLI::App& bench, int& rc) {
     std::cout << "| size | params (M) | forward b1 (ms) | forward b32 (ms) | guided sample (s) | DNO iter, K steps (s) | "
                  "DNO iter, 50 steps (s) | L_opt generation per seq. (s) | peak (MB) | training step (s) |\n"
                  "|---|---|---|---|---|---|---|---|---|---|\n";
-    for (const auto& [size, r] : all.items())
-      std::cout << fmt::format("| {} | {:.2f} | {:.1f} | {:.1f} | {:.2f} | {:.2f} (K={}) | {:.2f} | {:.1f} ({}×{} steps, batch {}) | {:.0f} | "
-                               "{:.2f} (batch {} × {}) |\n",
-                               size, r["denoiser_parameters_m"].get<double>(), r["forward_b1_ms"].get<double>(),
-                               r["forward_b32_ms"].get<double>(), r["sample_s"].get<double>(), r["dno_iter_s"].get<double>(),
-                               r["dno_steps"].get<int>(), r["dno_iter50_s"].get<double>(), r["dno_full_s"].get<double>(),
-                               r["dno_iters"].get<int>(), r["dno_steps"].get<int>(), r["dno_batch"].get<int>(),
-                               r["dno_peak_mb"].get<double>(), r["train_step_s"].get<double>(), r["train_batch"].get<int>(),
-                               r["train_frames"].get<int>());
+    for (const auto& [size, r] : all.items()) {
+      // A part left out by --only shows "—".
+      const auto fig = [&r = r](const char* key, const char* spec) {
+        return r.contains(key) ? fmt::format(fmt::runtime(spec), r[key].get<double>()) : std::string("—");
+      };
+      const std::string dno = r.contains("dno_steps") ? fmt::format(" (K={})", r["dno_steps"].get<int>()) : "";
+      const std::string gen = r.contains("dno_iters") ? fmt::format(" ({}×{} steps, batch {})", r["dno_iters"].get<int>(),
+                                                                    r["dno_steps"].get<int>(), r["dno_batch"].get<int>())
+                                                      : "";
+      const std::string train = r.contains("train_batch")
+                                    ? fmt::format(" (batch {} × {})", r["train_batch"].get<int>(), r["train_frames"].get<int>())
+                                    : "";
+      std::cout << fmt::format("| {} | {} | {} | {} | {} | {}{} | {} | {}{} | {} | {}{} |\n", size,
+                               fig("denoiser_parameters_m", "{:.2f}"), fig("forward_b1_ms", "{:.1f}"),
+                               fig("forward_b32_ms", "{:.1f}"), fig("sample_s", "{:.2f}"), fig("dno_iter_s", "{:.2f}"), dno,
+                               fig("dno_iter50_s", "{:.2f}"), fig("dno_full_s", "{:.1f}"), gen, fig("dno_peak_mb", "{:.0f}"),
+                               fig("train_step_s", "{:.2f}"), train);
+    }
     if (!a->json.empty()) std::ofstream(a->json) << all.dump(2) << "\n";
     rc = kOk;
   });
