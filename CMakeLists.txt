@@ -35,6 +35,14 @@ find_package(fmt REQUIRED)
 if(NOT PR_FUZZ)
   find_package(Torch REQUIRED)
 endif()
+# oneDNN's sgemm for the model's matrix products (model/fast_ops.hpp): libtorch links libdnnl too.
+# Found by hand: Debian's dnnl-config.cmake requires the OpenCL headers, which the CPU library
+# does not use (and it has no pkg-config file).
+find_path(DNNL_INCLUDE_DIR dnnl.h REQUIRED)
+find_library(DNNL_LIBRARY dnnl REQUIRED)
+add_library(pr_dnnl INTERFACE)
+target_include_directories(pr_dnnl INTERFACE ${DNNL_INCLUDE_DIR})
+target_link_libraries(pr_dnnl INTERFACE ${DNNL_LIBRARY})
 # The checkpoint loader's container check (model/checkpoint_archive.hpp). By pkg-config: Debian's
 # libzip-config.cmake fails unless the zipcmp/zipmerge/ziptool binaries (package zip tools) are present.
 find_package(PkgConfig REQUIRED)
@@ -60,7 +68,7 @@ file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
 list(APPEND PR_MODEL_SRC ${CMAKE_CURRENT_SOURCE_DIR}/nodes/generator.cpp)
 if(PR_MODEL_SRC AND NOT PR_FUZZ)
   add_library(pr_model STATIC ${PR_MODEL_SRC})
-  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP)
+  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP pr_dnnl)
 endif()
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.

@@ -22,7 +22,7 @@ set_target_properties(pr_model_fuzz PROPERTIES CXX_STANDARD 17)
 # Our headers use a few C++20 features clang 14 also accepts in C++17 (defaulted comparisons).
 target_compile_options(pr_model_fuzz PUBLIC -Wno-c++20-extensions)
 target_include_directories(pr_model_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(pr_model_fuzz PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP)
+target_link_libraries(pr_model_fuzz PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP pr_dnnl)
 add_executable(checkpoint_fuzz checkpoint_fuzz.cpp)
 set_target_properties(checkpoint_fuzz PROPERTIES CXX_STANDARD 17)
 target_link_libraries(checkpoint_fuzz PRIVATE pr_model_fuzz)

@@ -268,7 +268,7 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& query, const torch::Te
   q = q.view({b, nq, heads_, dh}).transpose(1, 2);  // [B, H, Nq, dh]
   k = k.view({b, nk, heads_, dh}).transpose(1, 2);
   v = v.view({b, nk, heads_, dh}).transpose(1, 2);
-  auto scores = batched_matmul(q * (1.0 / std::sqrt(static_cast<double>(dh))), k, true);  // [B, H, Nq, Nk]
+  auto scores = batched_matmul(q, k, true, 1.0 / std::sqrt(static_cast<double>(dh)));  // [B, H, Nq, Nk]
   if (key_pad.defined())
     scores = scores.masked_fill(key_pad.view({b, 1, 1, nk}), -std::numeric_limits<float>::infinity());
   auto w = torch::_softmax(scores, -1, false);  // softmax without its dtype dispatch (2x faster here)

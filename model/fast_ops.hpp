@@ -1,23 +1,31 @@
 #pragma once
-// Faster CPU paths for the denoiser's two hot operations on Debian's libtorch 1.13 (BLAS_INFO=generic):
-// - bmm runs as a serial loop ~12x slower than calling BLAS sgemm once per matrix; batched_matmul
-//   calls the sgemm of the process's libblas.so.3 (the one libtorch uses) from a parallel loop,
-//   with its own backward;
-// - F::linear (addmm) is ~3x slower than matmul followed by an in-place bias add at d = 128.
-// Other devices and dtypes use the plain libtorch ops.
+// Faster CPU paths for the denoiser's matrix products on Debian's libtorch 1.13 (BLAS_INFO=generic).
+// Every float32 CPU product of the model (linear layers and attention) goes through one row-major
+// sgemm, oneDNN's by default:
+// - libtorch's own bmm runs as a serial loop ~12x slower than one sgemm per matrix, and its addmm
+//   is ~3x slower than matmul plus an in-place bias at d = 128;
+// - Debian's OpenBLAS 0.3.21 runs its AVX2 (Haswell) kernels on this machine's AVX-512 cores, at
+//   ~105 GFLOP/s per core; oneDNN 2.6's sgemm (libdnnl, which libtorch links too) JIT-compiles
+//   AVX-512 kernels and reaches 145-200 (docs/benchmarks.md, "The matrix products").
+// PRIMEREACH_GEMM=blas uses the process's BLAS sgemm_ instead, =torch libtorch's own ops (to
+// compare; the three differ in float rounding only). Other devices and dtypes use libtorch's ops.
+#include <string>
 #include <torch/torch.h>
 
 namespace pr::model {
 
 /// a [..., M, K] · b [..., K, N] → [..., M, N] (same leading dimensions), differentiable;
-/// transpose_b: a · bᵀ with b [..., N, K].
-torch::Tensor batched_matmul(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b = false);
+/// transpose_b: a · bᵀ with b [..., N, K]; `scale` multiplies the product (attention's 1/√d_h,
+/// applied inside the sgemm instead of as a pass over a).
+torch::Tensor batched_matmul(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b = false, double scale = 1.0);
 
 /// x [..., in] · Wᵀ + b (of a Linear module), differentiable.
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
 torch::Tensor linear(const torch::Tensor& x, const torch::nn::Linear& l);
 
-/// Whether the sgemm path is in use (float32 CPU tensors and a BLAS sgemm_ in the process).
+/// Which sgemm the float32 CPU products use: "onednn", "blas" or "torch" (libtorch's ops).
+std::string matmul_backend();
+/// Whether the sgemm path is in use (a oneDNN or BLAS sgemm in the process, not PRIMEREACH_GEMM=torch).
 bool fast_batched_matmul_available();
 
 }  // namespace pr::model

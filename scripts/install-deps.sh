@@ -11,6 +11,7 @@ packages=(
   libmsgpack-cxx-dev               # wire codec (header-only)
   libtorch-dev                     # diffusion model (CPU)
   libopenblas0-openmp              # fast BLAS for libtorch (reference BLAS is ~30x slower)
+  libdnnl-dev                      # oneDNN's AVX-512 sgemm for the model's products (model/fast_ops.hpp)
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libpng-dev zlib1g-dev

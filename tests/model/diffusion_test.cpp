@@ -65,20 +65,44 @@ Conditioning conditioning_for(TrainingState& s, int b, std::int64_t n) {
 
 TEST(Diffusion, BatchedMatmulMatchesLibtorchWithGradients) {
   EXPECT_TRUE(fast_batched_matmul_available());
+  EXPECT_EQ(matmul_backend(), "onednn");  // the default (PRIMEREACH_GEMM unset)
   torch::manual_seed(4);
   for (bool tb : {false, true}) {
     auto a = torch::randn({2, 3, 5, 7}, torch::requires_grad());
     auto b = torch::randn(tb ? std::vector<std::int64_t>{2, 3, 4, 7} : std::vector<std::int64_t>{2, 3, 7, 4},
                           torch::requires_grad());
     auto w = torch::randn({2, 3, 5, 4});
-    auto ours = batched_matmul(a, b, tb);
-    auto ref = torch::matmul(a, tb ? b.transpose(-2, -1) : b);
+    const double scale = tb ? 0.25 : 1.0;  // attention's 1/√d_h, inside the product
+    auto ours = batched_matmul(a, b, tb, scale);
+    auto ref = scale * torch::matmul(a, tb ? b.transpose(-2, -1) : b);
     EXPECT_LT((ours - ref).abs().max().item<double>(), 1e-5);
     auto ga = torch::autograd::grad({(ours * w).sum()}, {a, b});
     auto gr = torch::autograd::grad({(ref * w).sum()}, {a, b});
     EXPECT_LT((ga[0] - gr[0]).abs().max().item<double>(), 1e-5);
     EXPECT_LT((ga[1] - gr[1]).abs().max().item<double>(), 1e-5);
   }
+}
+
+TEST(Diffusion, LinearMatchesLibtorchWithTheGradientsItsInputsNeed) {
+  torch::manual_seed(6);
+  auto x = torch::randn({3, 5, 7}, torch::requires_grad());
+  auto weight = torch::randn({4, 7}, torch::requires_grad());
+  auto bias = torch::randn({4}, torch::requires_grad());
+  auto w = torch::randn({3, 5, 4});
+  auto ours = linear(x, weight, bias);
+  auto ref = torch::nn::functional::linear(x, weight, bias);
+  ASSERT_EQ(ours.sizes(), ref.sizes());
+  EXPECT_LT((ours - ref).abs().max().item<double>(), 1e-5);
+  auto go = torch::autograd::grad({(ours * w).sum()}, {x, weight, bias});
+  auto gr = torch::autograd::grad({(ref * w).sum()}, {x, weight, bias});
+  for (int i = 0; i < 3; ++i) EXPECT_LT((go[i] - gr[i]).abs().max().item<double>(), 1e-4) << i;
+  // A frozen layer (DNO): only the input's gradient, the same.
+  auto frozen = weight.detach();
+  auto gx = torch::autograd::grad({(linear(x, frozen, bias.detach()) * w).sum()}, {x})[0];
+  EXPECT_LT((gx - gr[0]).abs().max().item<double>(), 1e-4);
+  // No bias, and a non-contiguous input.
+  auto xt = torch::randn({7, 6}).t();
+  EXPECT_LT((linear(xt, frozen, torch::Tensor()) - torch::matmul(xt, frozen.t())).abs().max().item<double>(), 1e-5);
 }
 
 TEST(Diffusion, CosineScheduleMatchesTheSpecValues) {
