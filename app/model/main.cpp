@@ -2,6 +2,7 @@
 #include <csignal>
 #include <CLI/CLI.hpp>
 #include <cstdlib>
+#include <limits>
 #include <malloc.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -14,8 +15,11 @@ int main(int argc, char** argv) {
   std::signal(SIGXFSZ, SIG_IGN);  // over RLIMIT_FSIZE a write fails (EFBIG) and is reported, as in primereach
   // Keep freed tensor memory in the heap: glibc otherwise maps and unmaps every large tensor, and
   // the page faults cost more than the arithmetic at the small model size (up to 4x for linear).
+  // The trim threshold is glibc's largest (2 GiB): a reference-size training step (batch 64 × 196)
+  // peaks at 9 GB and frees most of it at its end; at 512 MB the next step faulted it all back in
+  // (clear_page was 8 % of its profile) and took 1.23x as long (docs/benchmarks.md).
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
   auto logger = spdlog::stderr_color_mt("primereach");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%^[%l]%$ %v");
