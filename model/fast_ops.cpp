@@ -41,12 +41,11 @@ bool fast_path(const torch::Tensor& t) {
 // C[M, N] = alpha · op(A) · op(B) + beta · C, row-major with leading dimensions: op(A) is [M, K]
 // (A [K, M] when ta), op(B) is [K, N] (B [N, K] when tb). Threads: oneDNN's and OpenBLAS's OpenMP
 // team, the calling thread's libtorch count; one thread inside a parallel region.
-void sgemm(bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K, float alpha, const float* A, std::int64_t lda,
-           const float* B, std::int64_t ldb, float beta, float* C, std::int64_t ldc) {
+void sgemm_on(Backend backend, bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K, float alpha,
+              const float* A, std::int64_t lda, const float* B, std::int64_t ldb, float beta, float* C, std::int64_t ldc) {
   if (M == 0 || N == 0) return;
   at::internal::lazy_init_num_threads();  // this thread's OpenMP team size = libtorch's thread count
-  const GemmChoice& g = gemm_choice();
-  if (g.backend == Backend::onednn) {
+  if (backend == Backend::onednn) {
     const dnnl_status_t st = dnnl_sgemm(ta ? 'T' : 'N', tb ? 'T' : 'N', M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     TORCH_CHECK(st == dnnl_success, "oneDNN sgemm failed (status ", static_cast<int>(st), ")");
     return;
@@ -55,7 +54,12 @@ void sgemm(bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K, flo
   const char opa = ta ? 'T' : 'N', opb = tb ? 'T' : 'N';
   const int m = static_cast<int>(M), n = static_cast<int>(N), k = static_cast<int>(K);
   const int la = static_cast<int>(lda), lb = static_cast<int>(ldb), lc = static_cast<int>(ldc);
-  g.blas(&opb, &opa, &n, &m, &k, &alpha, B, &lb, A, &la, &beta, C, &lc);
+  gemm_choice().blas(&opb, &opa, &n, &m, &k, &alpha, B, &lb, A, &la, &beta, C, &lc);
+}
+
+void sgemm(bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K, float alpha, const float* A, std::int64_t lda,
+           const float* B, std::int64_t ldb, float beta, float* C, std::int64_t ldc) {
+  sgemm_on(gemm_choice().backend, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
 // C[g] = scale · op(A[g]) · op(B[g]) for contiguous [G, ., .] float32 tensors: A is [G, M, K]
@@ -144,6 +148,14 @@ std::string matmul_backend() {
 }
 
 bool fast_batched_matmul_available() { return gemm_choice().backend != Backend::torch; }
+
+void sgemm_with(const std::string& backend, bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K,
+                const float* A, std::int64_t lda, const float* B, std::int64_t ldb, float* C, std::int64_t ldc) {
+  if (backend == "onednn") return sgemm_on(Backend::onednn, ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc);
+  if (backend == "blas" && gemm_choice().blas)
+    return sgemm_on(Backend::blas, ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc);
+  throw std::invalid_argument("no sgemm '" + backend + "' (onednn, or blas when the process has one)");
+}
 
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
   if (!fast_path(x) || weight.scalar_type() != torch::kFloat32 || x.dim() < 1) {

@@ -25,6 +25,12 @@ torch::Tensor linear(const torch::Tensor& x, const torch::nn::Linear& l);
 
 /// Which sgemm the float32 CPU products use: "onednn", "blas" or "torch" (libtorch's ops).
 std::string matmul_backend();
+
+/// C [M, N] = op(A) · op(B) row-major through one named sgemm, "onednn" or "blas" (the process's
+/// sgemm_), whatever PRIMEREACH_GEMM says: `bench model --only gemm` times the two on the
+/// model's shapes. Throws std::invalid_argument for another name or a missing BLAS.
+void sgemm_with(const std::string& backend, bool ta, bool tb, std::int64_t M, std::int64_t N, std::int64_t K,
+                const float* A, std::int64_t lda, const float* B, std::int64_t ldb, float* C, std::int64_t ldc);
 /// Whether the sgemm path is in use (a oneDNN or BLAS sgemm in the process, not PRIMEREACH_GEMM=torch).
 bool fast_batched_matmul_available();
 

@@ -8,6 +8,7 @@
 // same seed. Figures of different runs of this machine vary by up to 50 %: only ratios measured
 // side by side mean anything (docs/benchmarks.md).
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -22,6 +23,7 @@
 #include "app/model/commands.hpp"
 #include "app/model/common.hpp"
 #include "model/dno.hpp"
+#include "model/fast_ops.hpp"
 #include "model/training.hpp"
 #include "nodes/io/npy.hpp"
 
@@ -89,6 +91,42 @@ std::vector<model::MotionItem> bench_corpus(int n, int frames) {
   return items;
 }
 
+// The sgemm behind every linear layer, oneDNN's against the process's BLAS, on this size's shapes:
+// y [M, out] = x [M, in] · Wᵀ for the fused QKV, the d×d and the two feed-forward layers, with M
+// the frames of one motion, of a guided pair, of batch 32 and of a training batch.
+nlohmann::ordered_json bench_gemm(const model::ModelConfig& cfg, const BenchArgs& a) {
+  const std::int64_t d = cfg.latent, ff = cfg.ff, n = a.frames;
+  const std::vector<std::pair<std::string, std::array<std::int64_t, 2>>> layers = {
+      {"qkv", {3 * d, d}}, {"d×d", {d, d}}, {"ff1", {ff, d}}, {"ff2", {d, ff}}};
+  const std::vector<std::pair<std::string, std::int64_t>> rows = {
+      {"b1", n}, {"guided b1", 2 * n}, {"b32", 32 * n}, {"training", std::int64_t{a.train_batch} * a.train_frames}};
+  nlohmann::ordered_json out = nlohmann::json::array();
+  for (const auto& [row_name, M] : rows)
+    for (const auto& [layer, nk] : layers) {
+      const auto [N, K] = nk;
+      auto x = torch::randn({M, K}), w = torch::randn({N, K});
+      auto y = torch::empty({M, N});
+      nlohmann::ordered_json r = {{"rows", row_name}, {"layer", layer}, {"M", M}, {"N", N}, {"K", K}};
+      for (const char* backend : {"onednn", "blas"}) {
+        const auto product = [&] {
+          model::sgemm_with(backend, false, true, M, N, K, x.data_ptr<float>(), K, w.data_ptr<float>(), K,
+                            y.data_ptr<float>(), N);
+        };
+        try {
+          product();
+        } catch (const std::invalid_argument&) {
+          continue;  // no BLAS sgemm_ in this process
+        }
+        r[std::string(backend) + "_gflops"] = 2.0 * M * N * K / median_seconds(product, 3, a.quick ? 0.05 : 0.3) / 1e9;
+      }
+      std::cerr << fmt::format("bench model gemm: {} {} [{} × {}] · [{} × {}]ᵀ: oneDNN {:.0f} GFLOP/s, BLAS {} GFLOP/s\n",
+                               row_name, layer, M, K, N, K, r["onednn_gflops"].get<double>(),
+                               r.contains("blas_gflops") ? fmt::format("{:.0f}", r["blas_gflops"].get<double>()) : "—");
+      out.push_back(r);
+    }
+  return out;
+}
+
 nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
   model::ModelConfig cfg = model::ModelConfig::named(size);
   cfg.condition = model::Condition::object_location;
@@ -113,6 +151,7 @@ nlohmann::ordered_json bench_size(const std::string& size, const BenchArgs& a) {
   };
   nlohmann::ordered_json r;
   r["denoiser_parameters_m"] = net->denoiser_parameters() / 1e6;
+  if (a.runs("gemm")) r["gemm"] = bench_gemm(cfg, a);
   const double budget = a.quick ? 0.5 : 3.0;
   if (a.runs("forward")) {
     torch::NoGradGuard ng;
@@ -320,8 +359,10 @@ void add_bench_model(CLI::App& bench, int& rc) {
   cmd->add_option("--json", a->json, "also write the figures as JSON");
   cmd->add_option("--train-batch", a->train_batch, "training step: batch size")->capture_default_str();
   cmd->add_option("--train-frames", a->train_frames, "training step: frames per sequence")->capture_default_str();
-  cmd->add_option("--only", a->only, "run only these parts: forward, sample, dno, train (a profiler's run)")
-      ->check(CLI::IsMember({"forward", "sample", "dno", "train"}));
+  cmd->add_option("--only", a->only,
+                  "run only these parts: forward, sample, dno, train (a profiler's run), or gemm (not run by "
+                  "default): the linear layers' sgemm, oneDNN's against the BLAS, per shape")
+      ->check(CLI::IsMember({"forward", "sample", "dno", "train", "gemm"}));
   cmd->add_option("--motion-out", a->motion_out, "write each size's guided sample (fixed seed) as PREFIX.SIZE.npy");
   cmd->add_option("--compare", a->compare,
                   "another build's primereach or primereach-model: run it and this one alternately (A B A B) "
@@ -359,6 +400,22 @@ void add_bench_model(CLI::App& bench, int& rc) {
                                fig("forward_b32_ms", "{:.1f}"), fig("sample_s", "{:.2f}"), fig("dno_iter_s", "{:.2f}"), dno,
                                fig("dno_iter50_s", "{:.2f}"), fig("dno_full_s", "{:.1f}"), gen, fig("dno_peak_mb", "{:.0f}"),
                                fig("train_step_s", "{:.2f}"), train);
+    }
+    for (const auto& [size, r] : all.items()) {
+      if (!r.contains("gemm")) continue;
+      std::cout << fmt::format("\n{}: the linear layers' sgemm, y [M, out] = x [M, in] · Wᵀ, {} thread(s)\n\n"
+                               "| rows | layer | M | out | in | oneDNN (GFLOP/s) | BLAS (GFLOP/s) | BLAS time / oneDNN time |\n"
+                               "|---|---|---|---|---|---|---|---|\n",
+                               size, at::get_num_threads());
+      for (const auto& g : r["gemm"]) {
+        const bool blas = g.contains("blas_gflops");
+        std::cout << fmt::format("| {} | {} | {} | {} | {} | {:.0f} | {} | {} |\n", g["rows"].get<std::string>(),
+                                 g["layer"].get<std::string>(), g["M"].get<std::int64_t>(), g["N"].get<std::int64_t>(),
+                                 g["K"].get<std::int64_t>(), g["onednn_gflops"].get<double>(),
+                                 blas ? fmt::format("{:.0f}", g["blas_gflops"].get<double>()) : "—",
+                                 blas ? fmt::format("{:.2f}", g["onednn_gflops"].get<double>() / g["blas_gflops"].get<double>())
+                                      : "—");
+      }
     }
     if (!a->json.empty()) std::ofstream(a->json) << all.dump(2) << "\n";
     rc = kOk;

@@ -31,8 +31,25 @@ std::string data_dir() {
 
 bool has_data() { return std::filesystem::exists(data_dir() + "/README.md"); }
 
+namespace {
+// The test process's folder under /tmp, removed when the process exits (PRIMEREACH_KEEP_TEST_FILES=1
+// keeps it): a whole ctest run leaves ~2.6 GB otherwise, and CI runs the suite twice (plain, ASan)
+// on a disk that once ran out. Only by the process that made it: a forked child exits too.
+struct TestFolder {
+  std::filesystem::path path;
+  pid_t owner;
+  ~TestFolder() {
+    if (::getpid() != owner || std::getenv("PRIMEREACH_KEEP_TEST_FILES")) return;
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);
+  }
+};
+}  // namespace
+
 std::string temp_dir(const std::string& name) {
-  auto base = std::filesystem::temp_directory_path() / ("primereach-test-" + std::to_string(::getpid()));
+  static const TestFolder folder{std::filesystem::temp_directory_path() / ("primereach-test-" + std::to_string(::getpid())),
+                                 ::getpid()};
+  const auto& base = folder.path;
   auto dir = base / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
