@@ -24,7 +24,7 @@ const GemmChoice& gemm_choice() {
     GemmChoice g;
     g.blas = reinterpret_cast<BlasSgemm>(dlsym(RTLD_DEFAULT, "sgemm_"));
     const char* env = std::getenv("PRIMEREACH_GEMM");
-    const std::string want = env ? env : (std::getenv("PRIMEREACH_TORCH_BMM") ? "torch" : "onednn");
+    const std::string want = env ? env : "onednn";
     if (want == "torch") g.backend = Backend::torch;
     else if (want == "blas") g.backend = g.blas ? Backend::blas : Backend::torch;
     else if (want == "onednn") g.backend = Backend::onednn;
@@ -158,7 +158,7 @@ void sgemm_with(const std::string& backend, bool ta, bool tb, std::int64_t M, st
 }
 
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
-  if (!fast_path(x) || weight.scalar_type() != torch::kFloat32 || x.dim() < 1) {
+  if (!fast_path(x) || weight.scalar_type() != torch::kFloat32) {
     auto y = torch::matmul(x, weight.t());
     if (!bias.defined()) return y;
     if (!x.device().is_cpu()) return y + bias;

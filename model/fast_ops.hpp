@@ -4,11 +4,13 @@
 // sgemm, oneDNN's by default:
 // - libtorch's own bmm runs as a serial loop ~12x slower than one sgemm per matrix, and its addmm
 //   is ~3x slower than matmul plus an in-place bias at d = 128;
-// - Debian's OpenBLAS 0.3.21 runs its AVX2 (Haswell) kernels on this machine's AVX-512 cores, at
-//   ~105 GFLOP/s per core; oneDNN 2.6's sgemm (libdnnl, which libtorch links too) JIT-compiles
-//   AVX-512 kernels and reaches 145-200 (docs/benchmarks.md, "The matrix products").
-// PRIMEREACH_GEMM=blas uses the process's BLAS sgemm_ instead, =torch libtorch's own ops (to
-// compare; the three differ in float rounding only). Other devices and dtypes use libtorch's ops.
+// - Debian's OpenBLAS 0.3.21 runs its AVX2 (Haswell) kernels on this machine's AVX-512 cores:
+//   160-210 GFLOP/s on 2 threads at the model's shapes, where oneDNN 2.6's sgemm (libdnnl, which
+//   libtorch links too), JIT-compiled for AVX-512, reaches 205-440 (`bench model --only gemm`,
+//   docs/benchmarks.md "oneDNN's sgemm for every product").
+// PRIMEREACH_GEMM=blas uses the process's BLAS sgemm_ instead (libtorch's ops if it has none),
+// =torch libtorch's own ops: to compare; the three differ in float rounding only. Other devices
+// and dtypes use libtorch's ops.
 #include <string>
 #include <torch/torch.h>
 

@@ -70,7 +70,8 @@ struct BenchArgs {
   int train_batch = 64, train_frames = 196, rounds = 2;
   bool quick = false;
   // Which parts run (--only): all by default; one alone is what a profiler wants (docs/benchmarks.md).
-  std::vector<std::string> only{"forward", "sample", "dno", "train"};
+  static inline const std::vector<std::string> kEveryPart{"forward", "sample", "dno", "train"};
+  std::vector<std::string> only = kEveryPart;
   bool runs(const char* part) const { return std::find(only.begin(), only.end(), part) != only.end(); }
 };
 
@@ -291,7 +292,7 @@ int compare_builds(const BenchArgs& a) {
       const std::string json = fmt::format("{}/{}{}.json", dir, side, round), motion = fmt::format("{}/{}{}", dir, side, round);
       std::string cmd = quoted(bin) + common + " --json " + quoted(json);
       if (help.at(side).find("--motion-out") != std::string::npos) cmd += " --motion-out " + quoted(motion);
-      if (a.only.size() < 4 && help.at(side).find("--only") != std::string::npos)  // an older build runs every part
+      if (a.only != BenchArgs::kEveryPart && help.at(side).find("--only") != std::string::npos)  // an older build runs every part
         for (const auto& part : a.only) cmd += " --only " + part;
       if (help.at(side).find("--train-batch") != std::string::npos)
         cmd += fmt::format(" --train-batch {} --train-frames {}", a.train_batch, a.train_frames);

@@ -212,5 +212,32 @@ TEST(ModelCommands, BadInputGetsClearErrors) {
   EXPECT_TRUE(test::contains(test::read_text(d + "/6.log"), "goal"));
 }
 
+// `bench model --only`: the parts asked for and no others; `gemm` times oneDNN's and the BLAS's
+// sgemm on each of the size's 16 shapes (the BLAS is in the process: libtorch links it).
+TEST(ModelCommands, BenchModelRunsOnlyThePartsAskedFor) {
+  const std::string d = test::temp_dir("bench_model_only");
+  ASSERT_EQ(test::run_binary("bench model --sizes tiny --quick --frames 20 --train-batch 2 --train-frames 20 --only gemm "
+                             "--only forward --json " + d + "/b.json",
+                             d + "/b.log"),
+            0)
+      << test::read_text(d + "/b.log");
+  const json r = test::read_json(d + "/b.json")["tiny"];
+  EXPECT_TRUE(r.contains("forward_b1_ms"));
+  EXPECT_TRUE(r.contains("forward_b32_ms"));
+  EXPECT_FALSE(r.contains("sample_s"));
+  EXPECT_FALSE(r.contains("dno_iter_s"));
+  EXPECT_FALSE(r.contains("train_step_s"));
+  ASSERT_EQ(r["gemm"].size(), 16u);
+  for (const auto& g : r["gemm"]) {
+    EXPECT_GT(g["onednn_gflops"].get<double>(), 0) << g.dump();
+    EXPECT_GT(g["blas_gflops"].get<double>(), 0) << g.dump();
+  }
+  EXPECT_EQ(r["gemm"][3]["M"], 20);   // one motion's frames, the second feed-forward layer:
+  EXPECT_EQ(r["gemm"][3]["N"], 32);   // [20 × 64] · [32 × 64]ᵀ at the tiny size
+  EXPECT_EQ(r["gemm"][3]["K"], 64);
+  EXPECT_EQ(r["gemm"][15]["M"], 40);  // the training batch, 2 × 20 frames
+  EXPECT_NE(test::run_binary("bench model --sizes tiny --only everything", d + "/c.log"), 0);
+}
+
 }  // namespace
 }  // namespace pr
