@@ -427,10 +427,13 @@ torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tenso
   }
   h = pos_drop_(h);
   // A mask that masks nothing (every sequence of the batch full length, as when sampling one
-  // motion) is left out: each attention would otherwise fill its scores through it.
-  const auto any_true = [](const torch::Tensor& m) { return m.defined() && m.any().item<bool>(); };
-  const torch::Tensor frame_pad = any_true(c.frame_pad) ? c.frame_pad : torch::Tensor();
-  const torch::Tensor text_pad = any_true(c.text_pad) ? c.text_pad : torch::Tensor();
+  // motion) is left out: each attention would otherwise fill its scores through it. Only checked
+  // on the CPU: on a GPU, reading the answer back would wait for the device at every call.
+  const auto needed = [](const torch::Tensor& m) {
+    return m.defined() && (!m.device().is_cpu() || m.any().item<bool>());
+  };
+  const torch::Tensor frame_pad = needed(c.frame_pad) ? c.frame_pad : torch::Tensor();
+  const torch::Tensor text_pad = needed(c.text_pad) ? c.text_pad : torch::Tensor();
   for (const auto& layer : *layers_) h = layer->as<DecoderLayer>()->forward(h, frame_pad, memory, text_pad);
   return linear(h, output_);
 }

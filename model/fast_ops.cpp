@@ -35,7 +35,7 @@ const GemmChoice& gemm_choice() {
 }
 
 bool fast_path(const torch::Tensor& t) {
-  return gemm_choice().backend != Backend::torch && t.device().is_cpu() && t.scalar_type() == torch::kFloat32;
+  return fast_batched_matmul_available() && t.device().is_cpu() && t.scalar_type() == torch::kFloat32;
 }
 
 // C[M, N] = alpha · op(A) · op(B) + beta · C, row-major with leading dimensions: op(A) is [M, K]
