@@ -9,6 +9,7 @@
 
 #include "app/cli.hpp"
 #include "app/model/commands.hpp"
+#include "model/fast_ops.hpp"
 #include "nodes/generator.hpp"
 
 int main(int argc, char** argv) {
@@ -24,6 +25,12 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%^[%l]%$ %v");
   if (const char* lvl = std::getenv("PRIMEREACH_LOG")) spdlog::set_level(spdlog::level::from_str(lvl));
+  try {
+    pr::model::matmul_backend();  // reads PRIMEREACH_GEMM now, so that a bad value is a usage error, not an abort later
+  } catch (const std::invalid_argument& e) {
+    spdlog::error("{}", e.what());
+    return pr::cli::kUsage;
+  }
   pr::register_generator_node();
   CLI::App app{"primereach (model commands)"};
   app.require_subcommand(1);

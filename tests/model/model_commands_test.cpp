@@ -237,6 +237,12 @@ TEST(ModelCommands, BenchModelRunsOnlyThePartsAskedFor) {
   EXPECT_EQ(r["gemm"][3]["K"], 64);
   EXPECT_EQ(r["gemm"][15]["M"], 40);  // the training batch, 2 × 20 frames
   EXPECT_NE(test::run_binary("bench model --sizes tiny --only everything", d + "/c.log"), 0);
+  // A PRIMEREACH_GEMM it does not know is a usage error naming the value, before any work.
+  ::setenv("PRIMEREACH_GEMM", "bogus", 1);
+  const int rc = test::run_binary("bench model --sizes tiny --quick --only forward", d + "/d.log");
+  ::unsetenv("PRIMEREACH_GEMM");
+  EXPECT_EQ(rc, 64);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/d.log"), "PRIMEREACH_GEMM must be onednn, blas or torch, not 'bogus'"));
 }
 
 }  // namespace
