@@ -206,6 +206,14 @@ std::string skeleton_file(const fs::path& dir) {
                           !a["SkeletonMetadata"].empty();
       return listed ? a["SkeletonMetadata"][0].value("SkeletonName", "") : std::string();
     });
+    // The name becomes part of a file name: one that is not a plain file name (a separator, or
+    // too long for the file system) is refused here, where std::filesystem would throw "File name
+    // too long" naming nothing of ours.
+    if (!name.empty() && !plain_file_name("Skeleton_" + name + ".json"))
+      throw DataError(assoc.string(),
+                      fmt::format("SkeletonName '{}' is not a plain file name (a separator, or over 255 bytes as "
+                                  "Skeleton_NAME.json)",
+                                  name.size() > 80 ? fmt::format("{}… ({} bytes)", name.substr(0, 80), name.size()) : name));
     for (const auto& f : {name + ".json", "Skeleton_" + name + ".json"})
       if (!name.empty() && fs::exists(dir / f)) return (dir / f).string();
   }

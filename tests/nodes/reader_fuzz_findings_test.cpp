@@ -59,6 +59,34 @@ TEST(ReaderFuzzFindings, AdtJsonOfTheWrongTypeIsADataErrorNamingTheFile) {
   }
 }
 
+// The skeleton named by skeleton_aria_association.json becomes part of a file name: a name of
+// thousands of bytes made std::filesystem throw "File name too long" out of the reader (adt
+// harness, 1.7 M executions into its long run); a name with a separator would have looked outside
+// the recording. Both are now a DataError naming the association file.
+TEST(ReaderFuzzFindings, AnAdtSkeletonNameThatIsNoPlainFileNameIsADataErrorNamingTheFile) {
+  for (const std::string& name : {std::string(5000, '7'), std::string(247, 'a'), std::string("../../elsewhere/T")}) {
+    SCOPED_TRACE(name.substr(0, 40));
+    const std::string dir = damaged_copy("fuzz_findings_adt_skeleton_name");
+    test::write_text(dir + "/skeleton_aria_association.json",
+                     R"({"SkeletonMetadata": [{"AssociatedDeviceSerial": "X", "SkeletonName": ")" + name + R"("}]})");
+    const std::string msg = data_error([&] {
+      auto recs = open_adt(path_params(dir));
+      test::read_all(recs.at(0));
+    });
+    EXPECT_NE(msg.find(dir + "/skeleton_aria_association.json"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("not a plain file name"), std::string::npos) << msg;
+  }
+  // The longest name that still fits (Skeleton_ + 241 bytes + .json = 255) is looked up as before.
+  const std::string dir = damaged_copy("fuzz_findings_adt_skeleton_name");
+  test::write_text(dir + "/skeleton_aria_association.json",
+                   R"({"SkeletonMetadata": [{"SkeletonName": ")" + std::string(241, 'b') + R"("}]})");
+  EXPECT_EQ(data_error([&] {
+              auto recs = open_adt(path_params(dir));
+              test::read_all(recs.at(0));
+            }),
+            "");
+}
+
 // A microsecond timestamp whose ns value overflows int64 (signed overflow, undefined behaviour,
 // under UBSan an abort): now the row is refused, named, and the others are read.
 TEST(ReaderFuzzFindings, ATimestampBeyondTheNanosecondRangeIsARowErrorNamingTheLine) {
