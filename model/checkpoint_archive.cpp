@@ -11,7 +11,11 @@ namespace pr::model {
 
 namespace {
 constexpr zip_uint64_t kMaxCompressedMemberBytes = 16ull << 20;
+
+[[noreturn]] void unreadable(const std::string& path, const std::string& why) {
+  throw DataError(path, "not a readable checkpoint (" + why + ")");
 }
+}  // namespace
 
 void check_checkpoint_archive(const std::string& path) {
   int code = 0;
@@ -22,7 +26,7 @@ void check_checkpoint_archive(const std::string& path) {
     zip_error_init_with_code(&error, code);
     const std::string why = zip_error_strerror(&error);
     zip_error_fini(&error);
-    throw DataError(path, "not a readable checkpoint (its zip container: " + why + ")");
+    unreadable(path, "its zip container: " + why);
   }
   const zip_int64_t members = zip_get_num_entries(archive.get(), 0);
   std::vector<char> buffer(1 << 16);
@@ -30,24 +34,23 @@ void check_checkpoint_archive(const std::string& path) {
     zip_stat_t st;
     zip_stat_init(&st);
     if (zip_stat_index(archive.get(), static_cast<zip_uint64_t>(i), 0, &st) != 0)
-      throw DataError(path, fmt::format("not a readable checkpoint (zip member {}: {})", i, zip_strerror(archive.get())));
+      unreadable(path, fmt::format("zip member {}: {}", i, zip_strerror(archive.get())));
     const std::string name = (st.valid & ZIP_STAT_NAME) && st.name ? std::string(st.name).substr(0, 120) : fmt::format("#{}", i);
     // Tensors are stored; libtorch deflates only its code and pickles, which are small. A member
     // that inflates past the bound is refused before anything reads it (libtorch would allocate it).
     const bool stored = (st.valid & ZIP_STAT_COMP_METHOD) && st.comp_method == ZIP_CM_STORE;
     if (!stored && (!(st.valid & ZIP_STAT_SIZE) || st.size > kMaxCompressedMemberBytes))
-      throw DataError(path, fmt::format("not a readable checkpoint (zip member {} inflates to {} bytes, over the {} MiB "
-                                        "a compressed member may hold)",
-                                        name, st.size, kMaxCompressedMemberBytes >> 20));
+      unreadable(path, fmt::format("zip member {} inflates to {} bytes, over the {} MiB a compressed member may hold",
+                                   name, st.size, kMaxCompressedMemberBytes >> 20));
     std::unique_ptr<zip_file_t, decltype(&zip_fclose)> member(zip_fopen_index(archive.get(), static_cast<zip_uint64_t>(i), 0),
                                                               &zip_fclose);
     if (!member)
-      throw DataError(path, fmt::format("not a readable checkpoint (zip member {}: {})", name, zip_strerror(archive.get())));
+      unreadable(path, fmt::format("zip member {}: {}", name, zip_strerror(archive.get())));
     // libzip compares the CRC-32 when the member has been read to its end.
     for (;;) {
       const zip_int64_t n = zip_fread(member.get(), buffer.data(), buffer.size());
       if (n < 0)
-        throw DataError(path, fmt::format("not a readable checkpoint (zip member {}: {})", name, zip_file_strerror(member.get())));
+        unreadable(path, fmt::format("zip member {}: {}", name, zip_file_strerror(member.get())));
       if (n == 0) break;
     }
   }

@@ -12,12 +12,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <map>
+#include <cstdlib>
+#include <filesystem>
 #include <fmt/format.h>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <unistd.h>
 
 #include "app/blas_check.hpp"
 #include "app/model/commands.hpp"
@@ -26,10 +29,6 @@
 #include "model/fast_ops.hpp"
 #include "model/training.hpp"
 #include "nodes/io/npy.hpp"
-
-#include <cstdlib>
-#include <filesystem>
-#include <unistd.h>
 
 namespace pr::model_cli {
 namespace {

@@ -92,9 +92,10 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
   ASSERT_EQ(test::run_binary("generate --checkpoint " + ft + " --dataset " + ds + " --out " + again + " --steps 5 --seed 4 --threads 1",
                              d + "/again.log"),
             0);
-  for (const auto& f : fs::directory_iterator(plain))
-    if (f.path().extension() == ".npy")
-      EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(again) / f.path().filename()).string()).data);
+  for (const auto& f : fs::directory_iterator(plain)) {
+    if (f.path().extension() != ".npy") continue;
+    EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(again) / f.path().filename()).string()).data);
+  }
   // A released model (EMA weights only, provenance added) generates the same motion, is smaller,
   // can be fine-tuned from, and refuses to be resumed.
   const std::string rel = d + "/released.pt";
@@ -118,9 +119,10 @@ TEST(ModelCommands, PretrainFineTuneGenerateEvaluate) {
                              d + "/gen-release.log"),
             0)
       << test::read_text(d + "/gen-release.log");
-  for (const auto& f : fs::directory_iterator(plain))
-    if (f.path().extension() == ".npy")
-      EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(from_release) / f.path().filename()).string()).data);
+  for (const auto& f : fs::directory_iterator(plain)) {
+    if (f.path().extension() != ".npy") continue;
+    EXPECT_EQ(read_npy(f.path().string()).data, read_npy((fs::path(from_release) / f.path().filename()).string()).data);
+  }
   EXPECT_EQ(test::run_binary("train --resume " + rel + " --steps 8 --out " + d + "/no.pt --threads 1", d + "/no.log"), 65);
   EXPECT_TRUE(test::contains(test::read_text(d + "/no.log"), "released (EMA-only)")) << test::read_text(d + "/no.log");
   EXPECT_FALSE(fs::exists(d + "/no.pt"));
