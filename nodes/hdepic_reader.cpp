@@ -29,6 +29,11 @@ constexpr const char* kNode = "hdepic_reader";
 constexpr double kMp4Fps = 30.0;              // HD-EPIC MP4s (frame = round(t·30))
 constexpr TimeNs kBatchSpan = 1'000'000'000;  // events of one batch lie within 1 s
 constexpr std::size_t kBatchMax = 256;
+// Bounds on the times and frames a file may give, so that every conversion to nanoseconds fits
+// an int64 (a file's numbers are not to be trusted: an overflow is undefined behaviour).
+constexpr double kMaxDeviceUs = 9e15;        // ~285 years of device clock, ×1000 still fits
+constexpr double kMaxVideoSeconds = 1e7;     // ~116 days of video
+constexpr std::int64_t kMaxFrame = 1'000'000'000;  // ~1 year of frames at 30 fps
 
 json read_json_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -121,8 +126,14 @@ struct TimeMap {
     switch (kind) {
       case Kind::kNone:
         return s_to_ns(static_cast<double>(n) / fps);
-      case Kind::kFrame0:
-        return (frame0_us + std::llround(static_cast<double>(n) * 1e6 / fps)) * 1000;
+      case Kind::kFrame0: {
+        // Integer arithmetic as before, once the sum is known to fit.
+        const double offset_us = std::round(static_cast<double>(n) * 1e6 / fps);
+        if (!(std::abs(static_cast<double>(frame0_us) + offset_us) < kMaxDeviceUs))
+          throw DataError(file, fmt::format("frame {} at {} fps from frame0 {} µs is beyond the device clock's range", n,
+                                            fps, frame0_us));
+        return (frame0_us + static_cast<std::int64_t>(offset_us)) * 1000;
+      }
       case Kind::kFramewise:
         break;
     }
@@ -134,7 +145,8 @@ struct TimeMap {
                                         frames.back().first));
     auto lo = it - 1;
     double a = static_cast<double>(n - lo->first) / static_cast<double>(it->first - lo->first);
-    return lo->second + std::llround(a * static_cast<double>(it->second - lo->second));
+    // The difference in double: two int64 times of a file may differ by more than an int64 holds.
+    return lo->second + std::llround(a * (static_cast<double>(it->second) - static_cast<double>(lo->second)));
   }
 
   /// Event time of MP4 second t: device time of its frame, or the seconds themselves unmapped.
@@ -171,6 +183,8 @@ TimeMap read_framewise(const std::string& path) {
       throw DataError(where, "no non-negative integer 'frame', 'frame_number' or 'frame_idx'");
     if (j.contains("tracking_timestamp_ns") && get_int(j["tracking_timestamp_ns"], t)) {
     } else if (j.contains("tracking_timestamp_us") && get_int(j["tracking_timestamp_us"], t)) {
+      if (std::abs(static_cast<double>(t)) >= kMaxDeviceUs)
+        throw DataError(where, fmt::format("tracking_timestamp_us {} is beyond the device clock's range", t));
       t *= 1000;
     } else {
       throw DataError(where, "no integer 'tracking_timestamp_ns'");
@@ -311,6 +325,15 @@ class VideoBuilder {
             fmt::format("video {}: fps {} is not a positive number", vid_, dump_short(e["fps"])));
       return;
     }
+    if (fps > 1000) {  // llround(t · fps) must fit
+      error(b_.frame_times_path, fmt::format("video {}: fps {} is over 1000", vid_, fps));
+      return;
+    }
+    if (std::abs(static_cast<double>(f0)) >= kMaxDeviceUs) {
+      error(b_.frame_times_path,
+            fmt::format("video {}: frame0_tracking_timestamp_us {} is beyond the device clock's range", vid_, f0));
+      return;
+    }
     map_.kind = TimeMap::Kind::kFrame0;
     map_.fps = fps;
     map_.frame0_us = f0;
@@ -386,6 +409,7 @@ class VideoBuilder {
       throw bad(fmt::format("time_segment {} is not two finite numbers", dump_short(t["time_segment"])));
     if (ts < 0) throw bad(fmt::format("time_segment start {} is negative", ts));
     if (te < ts) throw bad(fmt::format("time_segment end {} is before start {}", te, ts));
+    if (te > kMaxVideoSeconds) throw bad(fmt::format("time_segment end {} s is beyond {:g} s of video", te, kMaxVideoSeconds));
     if (!t.contains("masks") || !t["masks"].is_array()) throw bad("masks is not an array");
     for (const auto& m : t["masks"]) {
       std::string id;
@@ -475,8 +499,8 @@ class VideoBuilder {
     std::int64_t primed = 0;
     if (!ev.contains("prime_stats") || !ev["prime_stats"].is_object() ||
         !ev["prime_stats"].contains("frame_primed") || !get_int(ev["prime_stats"]["frame_primed"], primed) ||
-        primed < -2)
-      throw bad("prime_stats.frame_primed is not an integer >= -2");
+        primed < -2 || primed > kMaxFrame)
+      throw bad(fmt::format("prime_stats.frame_primed is not an integer in -2..{}", kMaxFrame));
     std::int64_t frame = 0;
     bool has_frame = ev.contains("frame") && get_int(ev["frame"], frame);
 

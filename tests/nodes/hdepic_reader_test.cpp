@@ -425,6 +425,43 @@ TEST(HdepicReader, AVideoIdTooLongForAFileNameIsNamedAndItsEventsStillRead) {
   for (const auto& e : errs) EXPECT_LT(e.message.size(), 1000u);  // the id is not copied whole
 }
 
+// Found by the hdepic harness 1.7 M executions into its long run: a frame0 timestamp whose
+// nanoseconds overflow int64 (UBSan: signed overflow; unsanitized, the events got wrapped-around
+// times). Now each number that would overflow is refused where it is read, naming its file.
+TEST(HdepicReader, TimesBeyondTheClocksRangeAreNamedAndNeverOverflow) {
+  const std::string assoc = R"({"VA": {"a": {"name": "mug", "tracks": [
+      {"track_id": "t", "time_segment": [1, 2], "masks": []}]}}})";
+  {
+    std::string root = test::temp_dir("hdepic_frame0_range");
+    write_text(root + "/assoc_info.json", assoc);
+    write_text(root + "/frame_times.json", R"({"VA": {"fps": 62.0, "frame0_tracking_timestamp_us": 133573276035732760}})");
+    auto recs = open_hdepic(params(root));
+    auto envs = read_all(recs.at(0));
+    EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "beyond the device clock's range"));
+    auto evs = events_of(envs);
+    ASSERT_EQ(evs.size(), 2u);  // unmapped: the annotation's seconds
+    EXPECT_EQ(find_event(evs, "t", Action::kPick).t_event, s_to_ns(1.0));
+  }
+  {
+    std::string root = test::temp_dir("hdepic_fps_range");
+    write_text(root + "/assoc_info.json", assoc);
+    write_text(root + "/frame_times.json", R"({"VA": {"fps": 1e300, "frame0_tracking_timestamp_us": 5}})");
+    auto recs = open_hdepic(params(root));
+    auto envs = read_all(recs.at(0));
+    EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "over 1000"));
+    EXPECT_EQ(events_of(envs).size(), 2u);
+  }
+  {
+    std::string root = test::temp_dir("hdepic_segment_range");
+    write_text(root + "/assoc_info.json", R"({"VA": {"a": {"name": "mug", "tracks": [
+        {"track_id": "t", "time_segment": [1, 1e300], "masks": []}]}}})");
+    auto recs = open_hdepic(params(root));
+    auto envs = read_all(recs.at(0));
+    EXPECT_TRUE(any_error_mentions(errors_of(envs), "assoc_info.json", "beyond"));
+    EXPECT_TRUE(events_of(envs).empty());
+  }
+}
+
 TEST(HdepicReader, BadMaskEntryLeavesNoLocation) {
   std::string root = test::temp_dir("hdepic_bad_mask");
   write_text(root + "/assoc_info.json", R"({"VA": {"a": {"name": "mug", "tracks": [
