@@ -429,37 +429,32 @@ TEST(HdepicReader, AVideoIdTooLongForAFileNameIsNamedAndItsEventsStillRead) {
 // nanoseconds overflow int64 (UBSan: signed overflow; unsanitized, the events got wrapped-around
 // times). Now each number that would overflow is refused where it is read, naming its file.
 TEST(HdepicReader, TimesBeyondTheClocksRangeAreNamedAndNeverOverflow) {
-  const std::string assoc = R"({"VA": {"a": {"name": "mug", "tracks": [
+  const std::string one_track = R"({"VA": {"a": {"name": "mug", "tracks": [
       {"track_id": "t", "time_segment": [1, 2], "masks": []}]}}})";
-  {
-    std::string root = test::temp_dir("hdepic_frame0_range");
+  // A bundle of assoc_info.json (and frame_times.json when given), read whole.
+  auto read_bundle = [](const std::string& name, const std::string& assoc, const std::string& frame_times) {
+    const std::string root = test::temp_dir(name);
     write_text(root + "/assoc_info.json", assoc);
-    write_text(root + "/frame_times.json", R"({"VA": {"fps": 62.0, "frame0_tracking_timestamp_us": 133573276035732760}})");
+    if (!frame_times.empty()) write_text(root + "/frame_times.json", frame_times);
     auto recs = open_hdepic(params(root));
-    auto envs = read_all(recs.at(0));
-    EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "beyond the device clock's range"));
-    auto evs = events_of(envs);
-    ASSERT_EQ(evs.size(), 2u);  // unmapped: the annotation's seconds
-    EXPECT_EQ(find_event(evs, "t", Action::kPick).t_event, s_to_ns(1.0));
-  }
-  {
-    std::string root = test::temp_dir("hdepic_fps_range");
-    write_text(root + "/assoc_info.json", assoc);
-    write_text(root + "/frame_times.json", R"({"VA": {"fps": 1e300, "frame0_tracking_timestamp_us": 5}})");
-    auto recs = open_hdepic(params(root));
-    auto envs = read_all(recs.at(0));
-    EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "over 1000"));
-    EXPECT_EQ(events_of(envs).size(), 2u);
-  }
-  {
-    std::string root = test::temp_dir("hdepic_segment_range");
-    write_text(root + "/assoc_info.json", R"({"VA": {"a": {"name": "mug", "tracks": [
-        {"track_id": "t", "time_segment": [1, 1e300], "masks": []}]}}})");
-    auto recs = open_hdepic(params(root));
-    auto envs = read_all(recs.at(0));
-    EXPECT_TRUE(any_error_mentions(errors_of(envs), "assoc_info.json", "beyond"));
-    EXPECT_TRUE(events_of(envs).empty());
-  }
+    return read_all(recs.at(0));
+  };
+  auto envs = read_bundle("hdepic_frame0_range", one_track,
+                          R"({"VA": {"fps": 62.0, "frame0_tracking_timestamp_us": 133573276035732760}})");
+  EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "beyond the device clock's range"));
+  auto evs = events_of(envs);
+  ASSERT_EQ(evs.size(), 2u);  // unmapped: the annotation's seconds
+  EXPECT_EQ(find_event(evs, "t", Action::kPick).t_event, s_to_ns(1.0));
+
+  envs = read_bundle("hdepic_fps_range", one_track, R"({"VA": {"fps": 1e300, "frame0_tracking_timestamp_us": 5}})");
+  EXPECT_TRUE(any_error_mentions(errors_of(envs), "frame_times.json", "over 1000"));
+  EXPECT_EQ(events_of(envs).size(), 2u);
+
+  envs = read_bundle("hdepic_segment_range", R"({"VA": {"a": {"name": "mug", "tracks": [
+      {"track_id": "t", "time_segment": [1, 1e300], "masks": []}]}}})",
+                     "");
+  EXPECT_TRUE(any_error_mentions(errors_of(envs), "assoc_info.json", "beyond"));
+  EXPECT_TRUE(events_of(envs).empty());
 }
 
 TEST(HdepicReader, BadMaskEntryLeavesNoLocation) {
