@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <set>
 
@@ -581,7 +582,13 @@ Motion read_motion(const Header& h, const JointMap& m, double scale) {
   int bad = 0;
   bool stopped = false;
   TimeNs last_t = 0;
-  out.frames.reserve(static_cast<std::size_t>(std::min<long long>(h.frames, 1'000'000)));
+  // Room for the declared frames, but never more than the file's bytes can hold (a motion line
+  // has n_values numbers of at least two bytes each): a 6 KB file declaring a million frames
+  // reserved 608 MB (found by fuzzing: under ASan, 12 s per such input).
+  std::error_code size_error;
+  const auto file_bytes = std::filesystem::file_size(h.path, size_error);
+  const long long room = size_error ? 0 : static_cast<long long>(file_bytes) / (2LL * std::max(n_values, 1)) + 1;
+  out.frames.reserve(static_cast<std::size_t>(std::min({h.frames, room, 1'000'000LL})));
   std::string line;
   while (!header_ends_file && std::getline(in, line)) {
     ++line_no;

@@ -421,6 +421,24 @@ TEST(BvhReader, BadMotionLinesAreReportedInBand) {
   EXPECT_TRUE(r.eos_last);
 }
 
+// Found by the bvh harness's long run stalling: a few-KB file declaring a million frames made
+// the reader reserve room for all of them (608 MB; under ASan 12 s per input, zeroed and freed).
+// The room is now bounded by what the file's bytes can hold, and the frames still all come.
+TEST(BvhReader, AFrameCountLargerThanTheFileCanHoldReservesNoMoreThanTheFileHolds) {
+  auto dir = test::temp_dir("bvh_declared_million");
+  const auto& J = bandai_like();
+  std::vector<std::string> lines;
+  for (int k = 0; k < 3; ++k) lines.push_back(still_line(J, 0, k));
+  const std::string path = dir + "/declares-a-million.bvh";
+  const std::string text = synthetic(J, 1'000'000, lines);
+  test::write_text(path, text);
+  const bvh::Header h = bvh::read_header(path);
+  ASSERT_EQ(h.frames, 1'000'000);
+  const bvh::Motion m = bvh::read_motion(h, bvh::map_joints(h.skeleton, path), 0.01);
+  EXPECT_EQ(m.frames.size(), 3u);
+  EXPECT_LE(m.frames.capacity(), text.size() / (2 * static_cast<std::size_t>(n_values(J))) + 1);
+}
+
 TEST(BvhReader, TruncatedAndOverlongFiles) {
   auto dir = test::temp_dir("bvh_truncated");
   const auto& J = bandai_like();
