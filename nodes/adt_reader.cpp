@@ -213,7 +213,7 @@ std::string skeleton_file(const fs::path& dir) {
       throw DataError(assoc.string(),
                       fmt::format("SkeletonName '{}' is not a plain file name (a separator, or over 255 bytes as "
                                   "Skeleton_NAME.json)",
-                                  name.size() > 80 ? fmt::format("{}… ({} bytes)", name.substr(0, 80), name.size()) : name));
+                                  shown_name(name)));
     for (const auto& f : {name + ".json", "Skeleton_" + name + ".json"})
       if (!name.empty() && fs::exists(dir / f)) return (dir / f).string();
   }

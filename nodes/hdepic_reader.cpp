@@ -259,7 +259,7 @@ class VideoBuilder {
     if (!safe_id)
       error(b_.assoc_path, fmt::format("video id '{}' is not a plain file name (a separator, '..', or over 255 bytes): "
                                        "no per-video files read",
-                                       vid_.size() > 80 ? fmt::format("{}… ({} bytes)", vid_.substr(0, 80), vid_.size()) : vid_));
+                                       shown_name(vid_)));
     if (safe_id) load_time_map();
     const json& video = b_.assoc.at(vid_);
     if (!video.is_object()) {

@@ -1,5 +1,6 @@
 #pragma once
 #include <filesystem>
+#include <fmt/format.h>
 #include <initializer_list>
 #include <string>
 
@@ -18,6 +19,12 @@ inline std::string first_existing(const std::filesystem::path& dir, std::initial
 inline bool plain_file_name(const std::string& name) {
   return !name.empty() && name.size() <= 255 && name != "." && name != ".." &&
          name.find_first_of(std::string("/\\\0", 3)) == std::string::npos;
+}
+
+/// A name taken from input as an error message shows it: whole up to 80 bytes, else its first 80
+/// bytes and its length (a megabyte-long id is not copied into every message).
+inline std::string shown_name(const std::string& name) {
+  return name.size() > 80 ? fmt::format("{}… ({} bytes)", name.substr(0, 80), name.size()) : name;
 }
 
 /// A folder path without a trailing separator ("a/rec/" → "a/rec").
