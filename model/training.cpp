@@ -169,8 +169,8 @@ std::pair<torch::Tensor, torch::Tensor> feature_statistics(const std::vector<Mot
 nlohmann::json TrainOptions::to_json() const {
   return {{"steps", steps},           {"batch", batch},          {"lr", lr},
           {"ema", ema},               {"ema_warmup", ema_warmup}, {"p_uncond", p_uncond},
-          {"joint_loss", joint_loss}, {"max_frames", max_frames}, {"random_crop", random_crop},
-          {"seed", seed}};
+          {"joint_loss", joint_loss}, {"velocity_loss", velocity_loss}, {"foot_loss", foot_loss},
+          {"max_frames", max_frames}, {"random_crop", random_crop}, {"seed", seed}};
 }
 
 TrainingState new_training_state(const ModelConfig& config, Tokenizer tokenizer, torch::Tensor mean, torch::Tensor std,
@@ -211,10 +211,27 @@ TrainingState fine_tuning_state(const TrainingState& pre, Condition condition, c
   return s;
 }
 
+GeometricLoss geometric_losses(const torch::Tensor& predicted, const torch::Tensor& truth, const torch::Tensor& mask) {
+  using torch::indexing::Slice;
+  const auto n = predicted.size(1);
+  TORCH_CHECK(n >= 2 && truth.sizes() == predicted.sizes(), "geometric_losses: joints [B, N ≥ 2, 22, 3] of equal shape");
+  auto pairs = mask.index({Slice(), Slice(1, n)}) * mask.index({Slice(), Slice(0, n - 1)});  // [B, N−1]
+  auto pair_count = pairs.sum(1).clamp_min(1);
+  auto dp = predicted.index({Slice(), Slice(1, n)}) - predicted.index({Slice(), Slice(0, n - 1)});  // [B, N−1, 22, 3]
+  auto dg = truth.index({Slice(), Slice(1, n)}) - truth.index({Slice(), Slice(0, n - 1)});
+  GeometricLoss out;
+  out.velocity = (((dp - dg).pow(2).sum({2, 3}) * pairs).sum(1) / (pair_count * 66)).mean();
+  auto feet = torch::tensor({7, 10, 8, 11}, torch::kInt64).to(predicted.device());
+  auto fp = dp.index_select(2, feet), fg = dg.index_select(2, feet);  // [B, N−1, 4, 3]
+  auto planted = (fg.norm(2, -1) <= 0.01).to(fp.dtype()) * pairs.unsqueeze(-1);  // [B, N−1, 4]
+  out.foot = ((fp.pow(2).sum(-1) * planted).sum({1, 2}) / (pair_count * 12)).mean();
+  return out;
+}
+
 namespace {
 
 struct BatchLoss {
-  torch::Tensor total, simple, joint;
+  torch::Tensor total, simple, joint, velocity, foot;
 };
 
 // The loss of the batch that `seed` draws (items, crops, text dropout, t, ε, dropout masks).
@@ -278,11 +295,20 @@ BatchLoss batch_loss(TrainingState& s, const std::vector<MotionItem>& items, con
 
   auto frames = valid.sum({1, 2});  // [B]
   auto simple = (((pred - x0).pow(2) * valid).sum({1, 2}) / (frames * kFeatureDim)).mean();
-  BatchLoss out{simple, simple, torch::zeros({}, simple.options())};
+  const auto zero = torch::zeros({}, simple.options());
+  BatchLoss out{simple, simple, zero, zero, zero};
+  if (!o.joint_loss && o.velocity_loss <= 0 && o.foot_loss <= 0) return out;
+  auto jp = features_to_joints(pred * s.std + s.mean), jg = features_to_joints(x0 * s.std + s.mean);
+  const auto mask = valid.squeeze(-1);  // [B, N]
   if (o.joint_loss) {
-    auto jp = features_to_joints(pred * s.std + s.mean), jg = features_to_joints(x0 * s.std + s.mean);
-    out.joint = (((jp - jg).pow(2).sum({2, 3}) * valid.squeeze(-1)).sum(1) / (frames * 66)).mean();
-    out.total = simple + out.joint;
+    out.joint = (((jp - jg).pow(2).sum({2, 3}) * mask).sum(1) / (frames * 66)).mean();
+    out.total = out.total + out.joint;
+  }
+  if (o.velocity_loss > 0 || o.foot_loss > 0) {
+    const GeometricLoss g = geometric_losses(jp, jg, mask);
+    out.velocity = g.velocity;
+    out.foot = g.foot;
+    out.total = out.total + o.velocity_loss * g.velocity + o.foot_loss * g.foot;
   }
   return out;
 }
@@ -314,7 +340,8 @@ StepLoss train_step(TrainingState& s, const std::vector<MotionItem>& items, cons
     for (std::size_t i = 0; i < ep.size(); ++i) ep[i].mul_(beta).add_(mp[i], 1 - beta);
   }
   ++s.step;
-  return {loss.total.item<double>(), loss.simple.item<double>(), loss.joint.item<double>()};
+  return {loss.total.item<double>(), loss.simple.item<double>(), loss.joint.item<double>(),
+          loss.velocity.item<double>(), loss.foot.item<double>()};
 }
 
 void write_checkpoint_archive(const std::string& path, const std::string& meta, const torch::nn::Module& ema,

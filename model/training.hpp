@@ -42,11 +42,25 @@ struct TrainOptions {
   bool ema_warmup = true;   // deviation for short runs: a 0.9999 EMA barely moves in a few thousand steps
   double p_uncond = 0.2;    // text dropped per sample (CFG)
   bool joint_loss = false;  // L_joint (fine-tuning)
+  // MDM's geometric losses (diffusion-model.md §6), weights 0 = off. Both are taken on the joints
+  // g(x̂0) that L_joint uses, not on the features (a deviation, README): λ_vel on the frame-to-frame
+  // joint displacements against the ground truth's; λ_foot on the predicted displacement of joints
+  // 7, 10, 8, 11 wherever the ground truth's moves ≤ 1 cm (the foot is planted).
+  double velocity_loss = 0, foot_loss = 0;
   int max_frames = 150;     // N for pretraining crops; fine-tuning sequences longer than this are cut
   bool random_crop = true;  // MDM's crop (pretraining); false: whole sequences (fine-tuning)
   std::uint64_t seed = 1;
   nlohmann::json to_json() const;
 };
+
+/// MDM's geometric losses on joints [B, N, 22, 3] (predicted, ground truth) over the frame pairs
+/// whose two frames are valid (mask [B, N], 1 = valid): velocity = mean over pairs and the 66
+/// coordinates of (Δp − Δg)²; foot = mean over pairs and the 12 coordinates of joints 7, 10, 8, 11
+/// of Δp², counted where |Δg| ≤ 1 cm; each a per-sequence mean, then the batch's.
+struct GeometricLoss {
+  torch::Tensor velocity, foot;
+};
+GeometricLoss geometric_losses(const torch::Tensor& predicted, const torch::Tensor& truth, const torch::Tensor& mask);
 
 /// Everything a checkpoint holds.
 struct TrainingState {
@@ -73,9 +87,9 @@ TrainingState fine_tuning_state(const TrainingState& pretrained, Condition condi
                                 bool time_to_arrival = false, Injection injection = Injection::add);
 
 /// One optimisation step on a batch drawn from `items` (seeded by options.seed and state.step).
-/// Returns the losses {total, simple, joint}.
+/// Returns the losses (total = simple + joint + λ_vel·velocity + λ_foot·foot; the parts unweighted).
 struct StepLoss {
-  double total = 0, simple = 0, joint = 0;
+  double total = 0, simple = 0, joint = 0, velocity = 0, foot = 0;
 };
 StepLoss train_step(TrainingState& state, const std::vector<MotionItem>& items, const TrainOptions& options,
                     const Schedule& schedule);

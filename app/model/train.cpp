@@ -21,7 +21,7 @@ struct TrainArgs {
   std::string out, init, resume, condition = "none", size = "small", device = "cpu", injection = "add";
   std::vector<std::string> bvh, datasets;
   std::optional<int> steps, batch, max_frames, checkpoint_every;
-  std::optional<double> lr, ema, p_uncond;
+  std::optional<double> lr, ema, p_uncond, velocity_loss, foot_loss;
   std::optional<bool> joint_loss, time_to_arrival, renormalise;
   std::uint64_t seed = 1;
   int threads = 0;
@@ -53,6 +53,8 @@ model::TrainOptions options_from(const nlohmann::json& j) {
   o.ema_warmup = j.at("ema_warmup");
   o.p_uncond = j.at("p_uncond");
   o.joint_loss = j.at("joint_loss");
+  o.velocity_loss = j.value("velocity_loss", 0.0);  // absent in checkpoints from before these losses
+  o.foot_loss = j.value("foot_loss", 0.0);
   o.max_frames = j.at("max_frames");
   o.random_crop = j.at("random_crop");
   o.seed = j.at("seed");
@@ -88,6 +90,9 @@ int run_train(const TrainArgs& a) {
     o.ema = a.ema.value_or(0.9999);
     o.p_uncond = a.p_uncond.value_or(0.2);
     o.joint_loss = a.joint_loss.value_or(fine_tune);
+    o.velocity_loss = a.velocity_loss.value_or(0);
+    o.foot_loss = a.foot_loss.value_or(0);
+    if (o.velocity_loss < 0 || o.foot_loss < 0) throw std::invalid_argument("--velocity-loss and --foot-loss are weights ≥ 0");
     o.max_frames = a.max_frames.value_or(fine_tune ? 256 : 150);
     o.random_crop = !fine_tune;
     o.seed = a.seed;
@@ -147,17 +152,22 @@ int run_train(const TrainArgs& a) {
     avg = avg_n == 0 ? l.total : 0.98 * avg + 0.02 * l.total;
     ++avg_n;
     if (state.step % 50 == 0 || state.step == o.steps)
-      state.info["history"].push_back({{"step", state.step}, {"loss", avg}, {"simple", l.simple}, {"joint", l.joint}});
+      state.info["history"].push_back({{"step", state.step},
+                                       {"loss", avg},
+                                       {"simple", l.simple},
+                                       {"joint", l.joint},
+                                       {"velocity", l.velocity},
+                                       {"foot", l.foot}});
     bar.update(state.step, fmt::format("loss {:.4f}", avg));
     if (state.step % every == 0 && state.step < o.steps) model::save_checkpoint(a.out, state);
   }
   bar.finish(fmt::format("loss {:.4f}", avg));
   model::save_checkpoint(a.out, state);
   // The loss curve as CSV beside the checkpoint.
-  std::string csv = "step,loss,simple,joint\n";
+  std::string csv = "step,loss,simple,joint,velocity,foot\n";
   for (const auto& h : state.info["history"])
-    csv += fmt::format("{},{},{},{}\n", h["step"].get<long>(), h["loss"].get<double>(), h["simple"].get<double>(),
-                       h["joint"].get<double>());
+    csv += fmt::format("{},{},{},{},{},{}\n", h["step"].get<long>(), h["loss"].get<double>(), h["simple"].get<double>(),
+                       h["joint"].get<double>(), h.value("velocity", 0.0), h.value("foot", 0.0));
   write_file_atomic(a.out + ".loss.csv", csv);
   spdlog::info("train: wrote {} (step {}) and {}.loss.csv", a.out, state.step, a.out);
   return kOk;
@@ -181,6 +191,10 @@ void add_train(CLI::App& app, int& rc) {
   cmd->add_option("--ema", a->ema, "EMA decay (default 0.9999, warmed up)");
   cmd->add_option("--p-uncond", a->p_uncond, "probability of dropping the text (default 0.2)");
   cmd->add_option("--joint-loss", a->joint_loss, "add L_joint (default: when fine-tuning)");
+  cmd->add_option("--velocity-loss", a->velocity_loss,
+                  "weight λ_vel of MDM's velocity loss on the joints' frame-to-frame displacements (default 0: off)");
+  cmd->add_option("--foot-loss", a->foot_loss,
+                  "weight λ_foot of MDM's foot-contact loss: planted feet of the ground truth stay still (default 0: off)");
   cmd->add_option("--time-to-arrival", a->time_to_arrival,
                   "fine-tuning: add the frames-to-the-end embedding (default: with a P&R condition; a deviation, README)");
   cmd->add_option("--injection", a->injection,

@@ -248,6 +248,46 @@ TEST(Diffusion, TrainingLowersTheLoss) {
   EXPECT_EQ(s.step, 60);
 }
 
+TEST(Diffusion, GeometricLossesByHand) {
+  // Ground truth: two people standing still, but sequence 0's left ankle (7) steps 5 cm a frame.
+  auto truth = torch::zeros({2, 4, 22, 3});
+  for (int k = 0; k < 4; ++k) truth[0][k][7][0] = 0.05 * k;
+  auto pred = truth.clone();
+  pred[0][2][0][1] += 0.3;    // a single-frame outlier of the root: two pairs of (0.3 m)²
+  pred[1][1][10][2] += 0.02;  // a planted toe slides 2 cm at frame 1 and back: two pairs of (2 cm)²
+  pred[1][3] += 5.0;          // sequence 1 has 3 valid frames: its frame 3 counts in no pair
+  auto mask = torch::ones({2, 4});
+  mask[1][3] = 0;
+  const GeometricLoss g = geometric_losses(pred, truth, mask);
+  const double v0 = 2 * 0.09 / (3 * 66), v1 = 2 * 0.0004 / (2 * 66);
+  EXPECT_NEAR(g.velocity.item<double>(), (v0 + v1) / 2, 1e-7);
+  // Sequence 0: the stepping ankle is not planted and nothing else of the feet moves.
+  EXPECT_NEAR(g.foot.item<double>(), (0 + 2 * 0.0004 / (2 * 12)) / 2, 1e-7);
+  // The prediction equal to the truth: both zero.
+  const GeometricLoss same = geometric_losses(truth, truth, mask);
+  EXPECT_EQ(same.velocity.item<double>(), 0);
+  EXPECT_EQ(same.foot.item<double>(), 0);
+}
+
+TEST(Diffusion, GeometricLossesAreWeightedIntoTheTotal) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::object_location, items);
+  TrainOptions o = tiny_options();
+  o.joint_loss = true;
+  o.random_crop = false;
+  o.velocity_loss = 2;
+  o.foot_loss = 3;
+  const Schedule sch = Schedule::cosine(50);
+  for (int i = 0; i < 3; ++i) {
+    const StepLoss l = train_step(s, items, o, sch);
+    EXPECT_GT(l.velocity, 0);
+    EXPECT_GE(l.foot, 0);
+    EXPECT_NEAR(l.total, l.simple + l.joint + 2 * l.velocity + 3 * l.foot, 1e-5);
+  }
+  EXPECT_EQ(o.to_json().at("velocity_loss"), 2.0);
+  EXPECT_EQ(o.to_json().at("foot_loss"), 3.0);
+}
+
 TEST(Diffusion, SaveLoadGivesIdenticalOutputs) {
   const auto items = toy_corpus();
   TrainingState s = tiny_state(Condition::goal_pose, items);
