@@ -14,6 +14,10 @@
 # redone. Sized for a few CPU hours on 2 cores; override with
 #   PRETRAIN_STEPS=... FINETUNE_STEPS=... WORK=runs/release DATA=../shared/data SEED=1
 #   FINETUNE_STEPS_TEXT=... FINETUNE_STEPS_GOAL_POSE=... FINETUNE_STEPS_OBJECT_LOCATION=... (one stage)
+#   VELOCITY_LOSS=1000 FOOT_LOSS=1000  fine-tuning's λ_vel and λ_foot (train --velocity-loss, --foot-loss)
+#   FROM=released   fine-tune each model further from its current release (models/small-<name>.pt,
+#                   copied to $WORK/parent-<name>.pt first) instead of from a fresh pretraining;
+#                   its provenance then holds the release it continued as its parent
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${B:-build/primereach}
@@ -23,6 +27,10 @@ SEED=${SEED:-1}
 SEQUENCES=${SEQUENCES:-3000}
 PRETRAIN_STEPS=${PRETRAIN_STEPS:-10000}
 FINETUNE_STEPS=${FINETUNE_STEPS:-6000}
+VELOCITY_LOSS=${VELOCITY_LOSS:-1000}
+FOOT_LOSS=${FOOT_LOSS:-1000}
+FROM=${FROM:-pretrained}
+case "$FROM" in pretrained | released) ;; *) echo "train-release: FROM must be pretrained or released" >&2; exit 64 ;; esac
 EVERY=500
 mkdir -p "$WORK" models
 log() { echo "train-release: $*" >&2; }
@@ -56,7 +64,9 @@ if [ -d "$DATA/mocap/bandai/dataset-1/data" ]; then
   PRE_ARGS+=(--bvh "$DATA/mocap/bandai/dataset-1/data" "$DATA/mocap/cmu")
 fi
 t0=$(date +%s)
-train_stage "$PRE" "${PRE_ARGS[@]}"
+if [ "$FROM" = pretrained ]; then
+  train_stage "$PRE" "${PRE_ARGS[@]}"
+fi
 
 # 3. Fine-tuning and release, one model per condition.
 # Object location first: the model the issue's targets are about, if time runs short.
@@ -64,20 +74,27 @@ for pair in object-location:object-location goal-pose:goal-pose text:none; do
   name=${pair%%:*}
   cond=${pair#*:}
   ft="$WORK/finetuned-$name.pt"
-  if [ -f "models/small-$name.pt" ] && [ "models/small-$name.pt" -nt "$ft" ]; then
+  # Released by an earlier run of this work folder (FROM=released: only once this run has trained it).
+  if [ -f "models/small-$name.pt" ] && [ "models/small-$name.pt" -nt "$ft" ] && { [ "$FROM" = pretrained ] || [ -f "$ft" ]; }; then
     log "models/small-$name.pt is already released from $ft"
     continue
   fi
   steps_var="FINETUNE_STEPS_$(echo "$name" | tr 'a-z-' 'A-Z_')"
-  train_stage "$ft" --init "$PRE" --dataset "$CORPUS" --condition "$cond" --steps "${!steps_var:-$FINETUNE_STEPS}" \
-    --batch 16 --lr 1e-4 --seed "$SEED"
+  parent=$PRE
+  if [ "$FROM" = released ]; then
+    parent="$WORK/parent-$name.pt"
+    [ -f "$parent" ] || cp "models/small-$name.pt" "$parent"
+  fi
+  train_stage "$ft" --init "$parent" --dataset "$CORPUS" --condition "$cond" --steps "${!steps_var:-$FINETUNE_STEPS}" \
+    --batch 16 --lr 1e-4 --seed "$SEED" --velocity-loss "$VELOCITY_LOSS" --foot-loss "$FOOT_LOSS"
   "$B" release "$ft" --out "models/small-$name.pt" --note "corpus_sha256=$CORPUS_SHA" --note "code_commit=$COMMIT" \
-    --note "worktree_dirty=$DIRTY" --note "command=scripts/train-release.sh" --note "corpus_seed=$SEED" \
+    --note "worktree_dirty=$DIRTY" --note "corpus_seed=$SEED" \
+    --note "command=FROM=$FROM PRETRAIN_STEPS=$PRETRAIN_STEPS $steps_var=${!steps_var:-$FINETUNE_STEPS} VELOCITY_LOSS=$VELOCITY_LOSS FOOT_LOSS=$FOOT_LOSS scripts/train-release.sh" \
     --note "corpus_command=primereach corpus --sequences $SEQUENCES --seed $SEED" \
     --note "loss_curves=models/small-pretrained.loss.csv models/small-$name.loss.csv" \
     --note "seconds_so_far=$(($(date +%s) - t0))"
   cp "$ft.loss.csv" "models/small-$name.loss.csv"
-  cp "$PRE.loss.csv" "models/small-pretrained.loss.csv"
+  if [ "$FROM" = pretrained ]; then cp "$PRE.loss.csv" "models/small-pretrained.loss.csv"; fi
   log "released models/small-$name.pt"
 done
 log "done in $(($(date +%s) - t0)) s"
