@@ -42,6 +42,7 @@ struct CorpusOptions {
   double minutes = 10;
   std::uint64_t seed = 1;
   bool mocap = true;
+  bool shelves = false;  // scenario --shelves in every recording
 };
 
 // Recording K of corpus seed S: seeds far apart, so corpora of different seeds never share one.
@@ -87,6 +88,7 @@ int run_corpus(const CorpusOptions& o) {
         s.out_dir = fmt::format("{}/scene-{}-{}", recordings, o.seed, k);
         s.duration_s = o.minutes * 60;
         s.objects = o.objects;
+        s.shelves = o.shelves;
         if (!fs::exists(s.out_dir + "/ground_truth.json")) sim::write_scenario(s);  // a rerun keeps what is there
         made[k] = s.out_dir;
       });
@@ -129,6 +131,7 @@ int run_corpus(const CorpusOptions& o) {
   const json doc = {{"seed", o.seed},
                     {"minutes", o.minutes},
                     {"objects", o.objects},
+                    {"shelves", o.shelves},
                     {"target_sequences", o.sequences},
                     {"recordings", recs},
                     {"mocap", mocap},
@@ -164,6 +167,8 @@ void add_corpus(CLI::App& app, int& rc) {
   c->add_option("--objects", o->objects, "objects per recording")->capture_default_str()->check(CLI::Range(1, 1000));
   c->add_option("--data", o->data, "data path whose mocap/ is added (when present)")->capture_default_str();
   c->add_flag("!--no-mocap", o->mocap, "generated recordings only");
+  c->add_flag("--shelves", o->shelves,
+              "recordings with shelf units (scenario --shelves; a new --out: a rerun keeps the recordings it finds)");
   c->add_option("--jobs", o->jobs, "recordings generated at once (0 = all cores)");
   c->add_option("--threads", o->threads, "curation worker threads (0 = all cores)");
   c->add_option("--max-recordings", o->max_recordings, "stop generating after this many")->capture_default_str();

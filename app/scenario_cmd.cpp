@@ -46,6 +46,8 @@ void add_scenario(CLI::App& app, int& rc) {
                   "fraction of tasks with a glance at the future place before the lift (half of those puts unprimed)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
+  cmd->add_flag("--shelves", o->shelves,
+                "every third table a shelf unit: places on a high board (1.25 m) and a low one (0.38 m)");
   cmd->add_option("--jitter-mm", *jitter_mm, "object-pose tracker noise, millimetres (every row)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

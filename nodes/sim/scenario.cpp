@@ -25,6 +25,9 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr TimeNs kBase = kScenarioClockStartNs;  // device clock starts at 1000 s, like a real recording
 constexpr double kCeiling = 2.6;
+// Shelf boards (ScenarioOptions::shelves): the high one within reach of a 1.50 m person, the low
+// one below a table's height by half.
+constexpr double kHighShelfM = 1.25, kLowShelfM = 0.38;
 
 double smoothstep(double u) {
   u = std::clamp(u, 0.0, 1.0);
@@ -301,10 +304,15 @@ void Scene::build() {
     const Vec3 out(std::sin(a), 0, std::cos(a));
     const Vec3 tangent(std::cos(a), 0, -std::sin(a));
     const double height = 0.74 + 0.06 * (i % 3);
+    // With shelves, every third table is a shelf unit: its places alternate between a high board
+    // (reached up to, standing a little closer) and a low one (reached by bending and crouching).
+    const bool shelf = opt_.shelves && i % 3 == 2;
     for (int k = 0; k < per_table; ++k) {
       Spot s;
-      s.p = radius * out + (k - 2.5) * 0.32 * tangent + Vec3(0, height, 0);
-      s.stand = Vec3(s.p.x(), 0, s.p.z()) - 0.42 * sc_ * out;
+      const bool high = k % 2 == 0;
+      const double h = shelf ? (high ? kHighShelfM : kLowShelfM) : height;
+      s.p = radius * out + (k - 2.5) * 0.32 * tangent + Vec3(0, h, 0);
+      s.stand = Vec3(s.p.x(), 0, s.p.z()) - (shelf && high ? 0.34 : 0.42) * sc_ * out;
       s.face_yaw = yaw_of(out);
       spots_.push_back(s);
     }
@@ -1468,6 +1476,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
                 {"definition", "t_prime = first written gaze sample in [window_start, t_event] whose ray hits the "
                                "target box or passes within near_miss_m of it (object in front); window_start = "
                                "t_event - window, for puts max(that, t_lift), t_lift = the pick's t_event"}};
+  if (opt.shelves) truth["shelves"] = true;
   if (!adt) {
     truth["layout"] = layout_name(opt.layout);
     truth["world_up"] = "z";

@@ -53,6 +53,8 @@
 //                intersecting gaze lies before the lift, which curation.md §4 does not count);
 //   jitter       tracker noise on every written object pose: a uniform offset of up to jitter_m and
 //                a rotation of up to jitter_deg, drawn afresh each row.
+//   shelves      every third table is a shelf unit whose places alternate between a high board
+//                (1.25 m: the hand reaches up) and a low one (0.38 m: the body bends and crouches).
 // A put's prime window is [max(t_e − window, lift), t_e], lift = its pick's t_e (curation.md §4).
 #include <cstdint>
 #include <string>
@@ -88,6 +90,7 @@ struct ScenarioOptions {
   double window_s = 10, near_miss_m = 0.05;  // the ground truth's prime definition
   double hover_fraction = 0, regrasp_fraction = 0, early_glance_fraction = 0;
   double jitter_m = 0, jitter_deg = 0;
+  bool shelves = false;  // every third table a shelf unit with boards at 1.25 m and 0.38 m
 };
 
 struct TruthEvent {

@@ -22,21 +22,22 @@ struct Recorded {
 };
 
 // A generated recording (made once per seed) with its body at 20 fps, the evaluation's rate.
-std::string recording_dir(std::uint64_t seed) {
+std::string recording_dir(std::uint64_t seed, bool shelves = false) {
   sim::ScenarioOptions o;
   o.duration_s = 90;
   o.objects = 8;
   o.seed = seed;
   o.body_hz = 20;
-  return test::scenario("body-" + std::to_string(seed), o);
+  o.shelves = shelves;
+  return test::scenario((shelves ? "shelves-" : "body-") + std::to_string(seed), o);
 }
 
 // That recording read back through the ADT reader.
-const Recorded& recorded(std::uint64_t seed) {
-  static std::map<std::uint64_t, Recorded> cache;
-  auto it = cache.find(seed);
+const Recorded& recorded(std::uint64_t seed, bool shelves = false) {
+  static std::map<std::pair<std::uint64_t, bool>, Recorded> cache;
+  auto it = cache.find({seed, shelves});
   if (it != cache.end()) return it->second;
-  const std::string dir = recording_dir(seed);
+  const std::string dir = recording_dir(seed, shelves);
   Params p;
   p.set("path", dir);
   auto recs = open_adt(p);
@@ -46,7 +47,7 @@ const Recorded& recorded(std::uint64_t seed) {
   Recorded r;
   r.body = test::samples<BodyBatch>(out);
   r.rays = test::samples<GazeRayBatch>(out);
-  return cache.emplace(seed, std::move(r)).first->second;
+  return cache.emplace(std::make_pair(seed, shelves), std::move(r)).first->second;
 }
 
 eval::Motion motion(const std::vector<BodySample>& b) {
@@ -228,6 +229,39 @@ TEST(ScenarioBody, EveryGraspIsReachedAndTallPeopleBendTheirKnees) {
   EXPECT_TRUE(saw_tall);
   EXPECT_TRUE(saw_short);
   EXPECT_TRUE(saw_crouch);
+}
+
+TEST(ScenarioBody, ShelvesAreReachedHighAndLowWithoutSkatingAndMostEventsArePrimed) {
+  int high = 0, low = 0, events = 0, primed = 0;
+  bool saw_tall = false, saw_short = false;
+  for (std::uint64_t seed = 20; seed < 28; ++seed) {  // the seeds of the tall and short people above
+    const auto& body = recorded(seed, true).body;
+    const BodyPose& j0 = body.front().joints;
+    const double height = 1.75 * (j0[4] - j0[1]).norm() / 0.3801;
+    saw_tall |= height > 1.80;
+    saw_short |= height < 1.65;
+    const auto skating = eval::foot_skating(motion(body), eval::MetricParams{});
+    ASSERT_TRUE(skating.has_value());
+    EXPECT_LE(*skating, 0.05) << "seed " << seed;
+    for (const auto& e : sim::read_ground_truth(recording_dir(seed, true))) {
+      const auto near = std::min_element(body.begin(), body.end(), [&](const BodySample& a, const BodySample& b) {
+        return std::llabs(a.t - e.t_event) < std::llabs(b.t - e.t_event);
+      });
+      const Vec3 grip = e.target.center + Vec3(0, 0.04, 0);
+      const double gap = std::min((near->joints[20] - grip).norm(), (near->joints[21] - grip).norm());
+      EXPECT_LT(gap, 0.08) << "seed " << seed << " height " << height << " " << e.object << " at " << e.t_event
+                           << " (place at " << e.target.min.y() << " m)";
+      high += e.target.min.y() > 1.2;
+      low += e.target.min.y() < 0.4;
+      ++events;
+      primed += e.primed;
+    }
+  }
+  EXPECT_TRUE(saw_tall);
+  EXPECT_TRUE(saw_short);
+  EXPECT_GT(high, 3);
+  EXPECT_GT(low, 3);
+  EXPECT_GE(primed, 0.6 * events) << primed << " of " << events;
 }
 
 }  // namespace
