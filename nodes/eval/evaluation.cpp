@@ -106,6 +106,7 @@ void Evaluation::add(const std::string& method, const std::string& condition, co
   r.m.mpjpe = mpjpe(pred, gt.joints);
   r.m.foot_skating = foot_skating(pred, params_);
   r.m.max_joint_jump = largest_joint_jump(pred);
+  r.m.flip_frames = single_frame_flips(pred);
   const HeadRays raw = head_rays(pred, 0);
   r.head = raw.origin;
   r.forward0 = raw.forward;
@@ -178,6 +179,7 @@ void Evaluation::finalize() {
   struct Sum {
     std::size_t n = 0, skipped = 0, n_fs = 0, prime = 0, reach = 0, loc = 0;
     double goal = 0, mpjpe = 0, fs = 0, jump = 0;
+    long frames = 0, flips = 0;
     std::vector<std::vector<std::size_t>> sweep =
         std::vector<std::vector<std::size_t>>(kSweepSigmas.size(), std::vector<std::size_t>(kSweepDeltas, 0));
   };
@@ -198,6 +200,8 @@ void Evaluation::finalize() {
       s->goal += r.m.goal_mpjpe;
       s->mpjpe += r.m.mpjpe;
       s->jump = std::max(s->jump, r.m.max_joint_jump);
+      s->frames += r.n_frames;
+      s->flips += r.m.flip_frames;
       if (r.m.foot_skating) {
         ++s->n_fs;
         s->fs += *r.m.foot_skating;
@@ -219,6 +223,7 @@ void Evaluation::finalize() {
     a.goal_mpjpe = s.goal / n;
     a.mpjpe = s.mpjpe / n;
     a.max_joint_jump = s.jump;
+    a.flip_frames = s.frames > 0 ? 100.0 * static_cast<double>(s.flips) / static_cast<double>(s.frames) : 0;
     if (s.n_fs) a.foot_skating = s.fs / static_cast<double>(s.n_fs);
     a.sweep.assign(kSweepSigmas.size(), std::vector<double>(kSweepDeltas, 0));
     for (std::size_t i = 0; i < kSweepSigmas.size(); ++i)
@@ -272,7 +277,8 @@ json Evaluation::per_sequence_json() const {
                    {"goal_mpjpe", r.m.goal_mpjpe},
                    {"mpjpe", r.m.mpjpe},
                    {"foot_skating", optional_json(r.m.foot_skating)},
-                   {"max_joint_jump", r.m.max_joint_jump}});
+                   {"max_joint_jump", r.m.max_joint_jump},
+                   {"flip_frames", r.m.flip_frames}});
   return out;
 }
 
@@ -294,7 +300,8 @@ json Evaluation::aggregate_json() const {
                      {"mpjpe", a->mpjpe},
                      {"foot_skating", optional_json(a->foot_skating)},
                      {"n_foot_skating", a->n_foot_skating},
-                     {"max_joint_jump", a->max_joint_jump}});
+                     {"max_joint_jump", a->max_joint_jump},
+                     {"flip_frames", a->flip_frames}});
     }
   return out;
 }
@@ -349,13 +356,13 @@ json Evaluation::theta0_json() const {
 std::string Evaluation::per_sequence_csv() const {
   std::string s =
       "method,condition,dataset,id,action,n_frames,prime_frame,prime_success,reach_success,loc_err,goal_mpjpe,mpjpe,"
-      "foot_skating,max_joint_jump\n";
+      "foot_skating,max_joint_jump,flip_frames\n";
   for (const Row& r : rows_)
-    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(r.key.method), csv_field(r.key.condition),
+    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(r.key.method), csv_field(r.key.condition),
                      csv_field(r.dataset), csv_field(r.id), r.action, r.n_frames, r.prime_frame,
                      r.m.prime_success ? 1 : 0, r.m.reach_success ? 1 : 0, r.m.loc_err ? 1 : 0,
                      csv_number(r.m.goal_mpjpe), csv_number(r.m.mpjpe), csv_number(r.m.foot_skating),
-                     csv_number(r.m.max_joint_jump));
+                     csv_number(r.m.max_joint_jump), r.m.flip_frames);
   return s;
 }
 
@@ -364,8 +371,8 @@ std::string Evaluation::table_markdown() const {
   for (const std::string& d : datasets()) {
     const Theta0& t = theta0(d);
     s += fmt::format("#### {} (θ₀ = {:.1f}°, {})\n\n", d, t.rad * kRadToDeg, t.source);
-    s += "| Condition | Method | Prime Success ↑ | Reach Success ↑ | Goal MPJPE ↓ | Loc Err ↓ | MPJPE ↓ | Foot Skating ↓ | Max Jump (ours) ↓ | n |\n";
-    s += "|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| Condition | Method | Prime Success ↑ | Reach Success ↑ | Goal MPJPE ↓ | Loc Err ↓ | MPJPE ↓ | Foot Skating ↓ | Max Jump (ours) ↓ | Flips (ours) ↓ | n |\n";
+    s += "|---|---|---|---|---|---|---|---|---|---|---|\n";
     std::string last;
     for (const MethodKey& k : methods()) {
       const Aggregate* a = aggregate(k, d);
@@ -374,34 +381,35 @@ std::string Evaluation::table_markdown() const {
       last = k.condition;
       const std::string method = a->skipped ? fmt::format("{} ({} skipped)", k.method, a->skipped) : k.method;
       if (a->n == 0) {
-        s += fmt::format("| {} | {} | -- | -- | -- | -- | -- | -- | -- | 0 |\n", cond, method);
+        s += fmt::format("| {} | {} | -- | -- | -- | -- | -- | -- | -- | -- | 0 |\n", cond, method);
         continue;
       }
-      s += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", cond, method, fixed2(a->prime_success),
-                       fixed2(a->reach_success), fixed2(a->goal_mpjpe), fixed2(a->loc_err), fixed2(a->mpjpe),
-                       fixed2(a->foot_skating), fixed2(a->max_joint_jump), a->n);
+      s += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", cond, method,
+                       fixed2(a->prime_success), fixed2(a->reach_success), fixed2(a->goal_mpjpe), fixed2(a->loc_err),
+                       fixed2(a->mpjpe), fixed2(a->foot_skating), fixed2(a->max_joint_jump), fixed2(a->flip_frames), a->n);
     }
     s += "\n";
   }
   s += "Prime Success, Reach Success and Loc Err in %; Goal MPJPE and MPJPE in m; Foot Skating as a ratio "
        "(-- where the feet never move); Max Jump (ours, not the paper's) in m: the largest frame-to-frame "
-       "displacement of any joint over the sequences.\n\n";
+       "displacement of any joint over the sequences; Flips (ours) in % of frames: a joint over 0.25 m from both "
+       "neighbouring frames, which are close to each other.\n\n";
   return s;
 }
 
 std::string Evaluation::table_csv() const {
   std::string s =
       "condition,method,dataset,n,skipped,prime_success,reach_success,goal_mpjpe,loc_err,mpjpe,foot_skating,"
-      "max_joint_jump\n";
+      "max_joint_jump,flip_frames\n";
   for (const json& a : aggregate_json())
-    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(a["condition"].get<std::string>()),
+    s += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(a["condition"].get<std::string>()),
                      csv_field(a["method"].get<std::string>()), csv_field(a["dataset"].get<std::string>()),
                      a["n"].get<std::size_t>(), a["skipped"].get<std::size_t>(),
                      csv_number(a["prime_success"].get<double>()), csv_number(a["reach_success"].get<double>()),
                      csv_number(a["goal_mpjpe"].get<double>()), csv_number(a["loc_err"].get<double>()),
                      csv_number(a["mpjpe"].get<double>()),
                      a["foot_skating"].is_null() ? std::string() : csv_number(a["foot_skating"].get<double>()),
-                     csv_number(a["max_joint_jump"].get<double>()));
+                     csv_number(a["max_joint_jump"].get<double>()), csv_number(a["flip_frames"].get<double>()));
   return s;
 }
 
@@ -533,7 +541,10 @@ void write_report(const Evaluation& e, const std::string& out, const json& meta,
     metrics["units"] = {{"prime_success", "%"}, {"reach_success", "%"}, {"loc_err", "% (aggregate), 0/1 (per sequence)"},
                         {"goal_mpjpe", "m"}, {"mpjpe", "m"}, {"foot_skating", "ratio; null where the feet never move"},
                         {"max_joint_jump", "m; ours, not the paper's: the largest frame-to-frame joint displacement "
-                                           "(aggregate: the largest over the sequences)"}};
+                                           "(aggregate: the largest over the sequences)"},
+                        {"flip_frames", "ours, not the paper's: frames where a joint is over 0.25 m from both "
+                                        "neighbouring frames, which are close to each other (per sequence: a count; "
+                                        "aggregate: % of all frames)"}};
     metrics["thresholds"] = e.thresholds_json();
     metrics["theta0"] = e.theta0_json();
     metrics["aggregate"] = e.aggregate_json();

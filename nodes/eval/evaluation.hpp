@@ -85,6 +85,7 @@ class Evaluation {
     double prime_success = 0, reach_success = 0, goal_mpjpe = 0, loc_err = 0, mpjpe = 0;
     std::optional<double> foot_skating;
     double max_joint_jump = 0;  // ours: the largest largest_joint_jump over the sequences (m)
+    double flip_frames = 0;     // ours: % of all frames that single_frame_flips counts
     std::vector<std::vector<double>> sweep;  // [σ][δ] Prime Success in %
   };
   /// Per (method, dataset); "all" pools every dataset when there are several.

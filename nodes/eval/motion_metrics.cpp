@@ -147,6 +147,19 @@ double largest_joint_jump(const Motion& m) {
   return best;
 }
 
+int single_frame_flips(const Motion& m, double jump_m) {
+  int flips = 0;
+  for (std::size_t t = 1; t + 1 < m.size(); ++t)
+    for (int j = 0; j < kBodyJoints; ++j) {
+      const double back = (m[t][j] - m[t - 1][j]).norm(), ahead = (m[t][j] - m[t + 1][j]).norm();
+      if (back > jump_m && ahead > jump_m && (m[t + 1][j] - m[t - 1][j]).norm() < 0.5 * std::min(back, ahead)) {
+        ++flips;
+        break;
+      }
+    }
+  return flips;
+}
+
 SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Vec3& o, int prime_frame,
                                   double theta0, const MetricParams& p) {
   require_same_length(pred, gt);
@@ -158,6 +171,7 @@ SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Ve
   m.mpjpe = mpjpe(pred, gt);
   m.foot_skating = foot_skating(pred, p);
   m.max_joint_jump = largest_joint_jump(pred);
+  m.flip_frames = single_frame_flips(pred);
   return m;
 }
 

@@ -73,6 +73,10 @@ std::optional<double> foot_skating(const Motion& pred, const MetricParams& p);
 /// (metres; 0 for fewer than 2 frames). A single-frame pose flip shows as a jump far above the
 /// ground truth's.
 double largest_joint_jump(const Motion& m);
+/// Ours: frames t (1 ≤ t ≤ N−2) where some joint is out of place for that frame alone — more than
+/// jump_m from both neighbours, which are within half the smaller of those two of each other (a
+/// pose that flips and flips back). The ground truth has none; a count, not a fraction.
+int single_frame_flips(const Motion& m, double jump_m = 0.25);
 
 /// All six on one sequence, and the largest joint jump.
 struct SequenceMetrics {
@@ -80,6 +84,7 @@ struct SequenceMetrics {
   double goal_mpjpe = 0, mpjpe = 0;
   std::optional<double> foot_skating;
   double max_joint_jump = 0;  // largest_joint_jump (ours)
+  int flip_frames = 0;        // single_frame_flips (ours)
 };
 SequenceMetrics evaluate_sequence(const Motion& pred, const Motion& gt, const Vec3& o, int prime_frame,
                                   double theta0, const MetricParams& p);

@@ -80,8 +80,8 @@ TEST(Evaluation, AggregatesPerDatasetAndPooled) {
   EXPECT_EQ(ev.skipped_json().size(), 1u);
   // The Markdown table shows "--" for undefined foot skating and the skipped count.
   const std::string md = ev.table_markdown();
-  EXPECT_NE(md.find("| + Initial State & Goal Pose | M | 0.00 | 50.00 | 0.30 | 50.00 | 0.30 | -- | 0.00 | 2 |"), std::string::npos) << md;
-  EXPECT_NE(md.find("Max Jump (ours) ↓"), std::string::npos) << md;
+  EXPECT_NE(md.find("| + Initial State & Goal Pose | M | 0.00 | 50.00 | 0.30 | 50.00 | 0.30 | -- | 0.00 | 0.00 | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("Max Jump (ours) ↓ | Flips (ours) ↓ | n |"), std::string::npos) << md;
   EXPECT_NE(md.find("M (1 skipped)"), std::string::npos) << md;
 }
 

@@ -45,6 +45,30 @@ TEST(LargestJointJump, IsTheLargestFrameToFrameDisplacementOfAnyJoint) {
   EXPECT_EQ(s.max_joint_jump, largest_joint_jump(m));
 }
 
+TEST(SingleFrameFlips, CountsFramesOutOfPlaceForThatFrameAlone) {
+  Motion m(8, upright());
+  for (std::size_t t = 0; t < m.size(); ++t) m[t] = upright(Vec3(0.05 * static_cast<double>(t), 0, 0));
+  EXPECT_EQ(single_frame_flips(m), 0);  // walking at 1 m/s at 20 fps
+  EXPECT_EQ(single_frame_flips(Motion(2, upright())), 0);
+  // Frame 2: the left ankle 0.3 m forward and back; frame 5: the head and both wrists at once
+  // (one frame, counted once).
+  m[2][7] += Vec3(0, 0, 0.3);
+  for (int j : {15, 20, 21}) m[5][j] += Vec3(0, -0.4, 0);
+  EXPECT_EQ(single_frame_flips(m), 2);
+  // A step of 0.3 m that stays (frames 6 and 7 both moved) is a jump, not a flip.
+  Motion step = m;
+  step[2][7] -= Vec3(0, 0, 0.3);
+  for (int j : {15, 20, 21}) step[5][j] -= Vec3(0, -0.4, 0);
+  for (std::size_t t = 6; t < step.size(); ++t) step[t][10] += Vec3(0.3, 0, 0);
+  EXPECT_EQ(single_frame_flips(step), 0);
+  // Under the threshold: 0.2 m out of place is not counted at 0.25, and is at 0.15.
+  Motion small(5, upright());
+  small[2][11] += Vec3(0.2, 0, 0);
+  EXPECT_EQ(single_frame_flips(small), 0);
+  EXPECT_EQ(single_frame_flips(small, 0.15), 1);
+  EXPECT_EQ(evaluate_sequence(m, m, Vec3(0, 1, 2), 2, 0, MetricParams{}).flip_frames, 2);
+}
+
 TEST(PrimeSuccess, SpecTestVector) {
   const std::vector<double> psi = {40, 30, 21, 13, 6, 2, 0, 0, 0};
   const PrimeTrace t = prime_trace(spec_rays(psi), Vec3(0, 1.5, 2), 20);
