@@ -229,12 +229,18 @@ TEST(Diffusion, DdimIsDeterministicAndDdpmFollowsTheSeed) {
   EXPECT_FALSE(torch::equal(p, a));
 }
 
-TEST(Diffusion, TrainingLowersTheLoss) {
-  const auto items = toy_corpus();
-  TrainingState s = tiny_state(Condition::object_location, items);
+// Fine-tuning's options on the tiny model: L_joint, whole sequences.
+TrainOptions tiny_fine_tuning_options() {
   TrainOptions o = tiny_options();
   o.joint_loss = true;
   o.random_crop = false;
+  return o;
+}
+
+TEST(Diffusion, TrainingLowersTheLoss) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::object_location, items);
+  const TrainOptions o = tiny_fine_tuning_options();
   const Schedule sch = Schedule::cosine(50);
   double before = 0, after = 0;
   for (std::uint64_t k = 0; k < 4; ++k) before += evaluation_loss(s, items, o, sch, 100 + k);
@@ -272,9 +278,7 @@ TEST(Diffusion, GeometricLossesByHand) {
 TEST(Diffusion, GeometricLossesAreWeightedIntoTheTotal) {
   const auto items = toy_corpus();
   TrainingState s = tiny_state(Condition::object_location, items);
-  TrainOptions o = tiny_options();
-  o.joint_loss = true;
-  o.random_crop = false;
+  TrainOptions o = tiny_fine_tuning_options();
   o.velocity_loss = 2;
   o.foot_loss = 3;
   const Schedule sch = Schedule::cosine(50);

@@ -30,6 +30,7 @@ const METRICS = [
   { key: 'mpjpe', label: 'MPJPE', kind: 'num' },
   { key: 'foot_skating', label: 'Foot skat.', kind: 'num' },
   { key: 'max_joint_jump', label: 'Max jump (ours)', kind: 'num' },
+  { key: 'flip_frames', label: 'Flip frames (ours)', kind: 'count' },
 ];
 
 const $ = (id) => document.getElementById(id);
@@ -88,6 +89,7 @@ async function decodeUnits(s, n) {
 function fmtMetric(m, v) {
   if (v === null || v === undefined) return '--';
   if (m.kind === 'bool') return v ? 'yes' : 'no';
+  if (m.kind === 'count') return String(v);
   return v.toFixed(3);
 }
 function metricClass(m, v) {
