@@ -89,7 +89,7 @@ for pair in object-location:object-location goal-pose:goal-pose text:none; do
     --batch 16 --lr 1e-4 --seed "$SEED" --velocity-loss "$VELOCITY_LOSS" --foot-loss "$FOOT_LOSS"
   "$B" release "$ft" --out "models/small-$name.pt" --note "corpus_sha256=$CORPUS_SHA" --note "code_commit=$COMMIT" \
     --note "worktree_dirty=$DIRTY" --note "corpus_seed=$SEED" \
-    --note "command=FROM=$FROM PRETRAIN_STEPS=$PRETRAIN_STEPS $steps_var=${!steps_var:-$FINETUNE_STEPS} VELOCITY_LOSS=$VELOCITY_LOSS FOOT_LOSS=$FOOT_LOSS scripts/train-release.sh" \
+    --note "command=FROM=$FROM$([ "$FROM" = pretrained ] && echo " PRETRAIN_STEPS=$PRETRAIN_STEPS") $steps_var=${!steps_var:-$FINETUNE_STEPS} VELOCITY_LOSS=$VELOCITY_LOSS FOOT_LOSS=$FOOT_LOSS scripts/train-release.sh" \
     --note "corpus_command=primereach corpus --sequences $SEQUENCES --seed $SEED" \
     --note "loss_curves=models/small-pretrained.loss.csv models/small-$name.loss.csv" \
     --note "seconds_so_far=$(($(date +%s) - t0))"
