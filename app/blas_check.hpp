@@ -13,8 +13,10 @@ struct BlasCheck {
   std::string library;   // resolved libblas.so.3
 };
 
-/// Times a 150x512 by 512x1024 sgemm (the denoiser's feed-forward shape).
-BlasCheck check_blas(double slow_below_gflops = 15.0);
+/// Times a 150x512 by 512x1024 sgemm (the denoiser's feed-forward shape). The reference BLAS
+/// runs it at about 3.5 GFLOP/s (design/BUILD-NOTES.md), OpenBLAS at 17-21 on an idle core here
+/// and at 13 on a busy one (it warned there when the bound was 15): the bound sits between.
+BlasCheck check_blas(double slow_below_gflops = 6.0);
 
 /// Runs check_blas and logs a warning to stderr when BLAS is slow or missing.
 BlasCheck warn_if_blas_slow();

@@ -179,7 +179,9 @@ TEST(Generator, TestSplitIsGeneratedAtTheEnd) {
     EXPECT_EQ(m->method, "P&R w/ L_opt");
     EXPECT_EQ(m->dno_iterations, 2);
     for (const auto& e : expected) {
-      if (e.id == m->id) EXPECT_LT(max_difference(*m, e.joints), 1e-6) << m->id;
+      if (e.id == m->id) {
+        EXPECT_LT(max_difference(*m, e.joints), 1e-6) << m->id;
+      }
     }
   }
   EXPECT_EQ(got, test_ids);

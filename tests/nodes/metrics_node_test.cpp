@@ -188,8 +188,9 @@ TEST(MetricsNode, InTheCurationGraphMatchesTheEvaluateCommand) {
   for (std::size_t i = 0; i < node_rows.size(); ++i) {
     EXPECT_EQ(node_rows[i]["id"], cmd_rows[i]["id"]);
     for (const char* k : {"prime_success", "reach_success", "loc_err"}) EXPECT_EQ(node_rows[i][k], cmd_rows[i][k]) << k;
-    if (!cmd_rows[i]["foot_skating"].is_null())
+    if (!cmd_rows[i]["foot_skating"].is_null()) {
       EXPECT_NEAR(node_rows[i]["foot_skating"].get<double>(), cmd_rows[i]["foot_skating"].get<double>(), 1e-9);
+    }
   }
 }
 
