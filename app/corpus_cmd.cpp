@@ -43,6 +43,7 @@ struct CorpusOptions {
   std::uint64_t seed = 1;
   bool mocap = true;
   bool shelves = false;  // scenario --shelves in every recording
+  double hover = 0, regrasp = 0, early_glance = 0;  // scenario --hover, --regrasp, --early-glance
 };
 
 // Recording K of corpus seed S: seeds far apart, so corpora of different seeds never share one.
@@ -89,6 +90,9 @@ int run_corpus(const CorpusOptions& o) {
         s.duration_s = o.minutes * 60;
         s.objects = o.objects;
         s.shelves = o.shelves;
+        s.hover_fraction = o.hover;
+        s.regrasp_fraction = o.regrasp;
+        s.early_glance_fraction = o.early_glance;
         if (!fs::exists(s.out_dir + "/ground_truth.json")) sim::write_scenario(s);  // a rerun keeps what is there
         made[k] = s.out_dir;
       });
@@ -132,6 +136,9 @@ int run_corpus(const CorpusOptions& o) {
                     {"minutes", o.minutes},
                     {"objects", o.objects},
                     {"shelves", o.shelves},
+                    {"hover", o.hover},
+                    {"regrasp", o.regrasp},
+                    {"early_glance", o.early_glance},
                     {"target_sequences", o.sequences},
                     {"recordings", recs},
                     {"mocap", mocap},
@@ -169,6 +176,16 @@ void add_corpus(CLI::App& app, int& rc) {
   c->add_flag("!--no-mocap", o->mocap, "generated recordings only");
   c->add_flag("--shelves", o->shelves,
               "recordings with shelf units (scenario --shelves; a new --out: a rerun keeps the recordings it finds)");
+  c->add_option("--hover", o->hover, "fraction of puts with a stop in the air first (scenario --hover)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  c->add_option("--regrasp", o->regrasp, "fraction of tasks with a let-go and regrasp (scenario --regrasp)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  c->add_option("--early-glance", o->early_glance,
+                "fraction of tasks with a glance at the future place before the lift (scenario --early-glance)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   c->add_option("--jobs", o->jobs, "recordings generated at once (0 = all cores)");
   c->add_option("--threads", o->threads, "curation worker threads (0 = all cores)");
   c->add_option("--max-recordings", o->max_recordings, "stop generating after this many")->capture_default_str();

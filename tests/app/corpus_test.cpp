@@ -59,6 +59,34 @@ TEST(Corpus, ReachesItsSequencesWithATestSplitAndSaysHowItWasMade) {
   EXPECT_NE(o["dataset_sha256"], c["dataset_sha256"]);
 }
 
+TEST(Corpus, ShelvesAndTheSituationsOfRealRecordingsReachEveryRecording) {
+  const std::string d = test::temp_dir("corpus_variety") + "/c";
+  ASSERT_EQ(test::run_binary("corpus --out " + d + " --sequences 20 --seed 5 --shelves --hover 0.5 --regrasp 0.5" + kSmall,
+                             d + ".log"),
+            0)
+      << test::read_text(d + ".log");
+  const json c = test::read_json(d + "/corpus.json");
+  EXPECT_EQ(c["shelves"], true);
+  EXPECT_EQ(c["hover"], 0.5);
+  EXPECT_EQ(c["early_glance"], 0.0);
+  int shelf_places = 0, hovers = 0, regrasps = 0;
+  for (const auto& r : c["recordings"]) {
+    const json truth = test::read_json(d + "/recordings/" + r["name"].get<std::string>() + "/ground_truth.json");
+    EXPECT_EQ(truth["shelves"], true);
+    EXPECT_EQ(truth["hover_fraction"], 0.5);
+    for (const auto& e : truth["events"]) {
+      const double y = e["target_min"][1].get<double>();
+      shelf_places += y > 1.2 || y < 0.4;
+      hovers += e["hover"].get<bool>();
+      regrasps += e["regrasp"].get<bool>();
+    }
+  }
+  EXPECT_GT(shelf_places, 0);
+  EXPECT_GT(hovers, 0);
+  EXPECT_GT(regrasps, 0);
+  EXPECT_EQ(test::run_binary("corpus --out " + d + "-bad --hover 2" + kSmall, d + "-bad.log"), 64);
+}
+
 TEST(Corpus, ATargetItCannotReachIsAnErrorThatSaysSo) {
   const std::string d = test::temp_dir("corpus_short") + "/c";
   EXPECT_EQ(test::run_binary("corpus --out " + d + " --sequences 100000 --max-recordings 2" + kSmall, d + ".log"), 65);
