@@ -26,7 +26,7 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr TimeNs kBase = kScenarioClockStartNs;  // device clock starts at 1000 s, like a real recording
 constexpr double kCeiling = 2.6;
 // Shelf boards (ScenarioOptions::shelves): the high one within reach of a 1.50 m person, the low
-// one below a table's height by half.
+// one at about half a table's height.
 constexpr double kHighShelfM = 1.25, kLowShelfM = 0.38;
 
 double smoothstep(double u) {
