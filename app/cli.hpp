@@ -7,6 +7,10 @@
 
 #include "graphs/graph_spec.hpp"
 
+namespace pr::sim {
+struct ScenarioOptions;
+}
+
 namespace pr::cli {
 
 inline constexpr int kOk = 0, kUsage = 64, kDataErr = 65, kSoftware = 70;
@@ -39,6 +43,9 @@ void add_run(CLI::App& app, int& rc);
 void add_nodes(CLI::App& app, int& rc);
 void add_graph(CLI::App& app, int& rc);  // graph --dot LINE | -f FILE [--svg OUT] (app/graph_cmd.cpp)
 void add_scenario(CLI::App& app, int& rc);
+/// The situations of real recordings a generated one can have (--hover, --regrasp, --early-glance,
+/// --shelves), into `o`: scenario's options, and corpus's for each of its recordings.
+void add_recording_situations(CLI::App* cmd, sim::ScenarioOptions& o);
 void add_demo(CLI::App& app, int& rc);
 void add_bench(CLI::App& app, int& rc);
 void add_bench_live(CLI::App& bench, int& rc);    // bench live (app/bench_live.cpp)

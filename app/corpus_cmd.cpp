@@ -42,8 +42,9 @@ struct CorpusOptions {
   double minutes = 10;
   std::uint64_t seed = 1;
   bool mocap = true;
-  bool shelves = false;  // scenario --shelves in every recording
-  double hover = 0, regrasp = 0, early_glance = 0;  // scenario --hover, --regrasp, --early-glance
+  // Every recording's situations (add_recording_situations); seed, folder, length and objects are
+  // set per recording.
+  sim::ScenarioOptions recording;
 };
 
 // Recording K of corpus seed S: seeds far apart, so corpora of different seeds never share one.
@@ -83,16 +84,12 @@ int run_corpus(const CorpusOptions& o) {
     tbb::task_arena arena(jobs);
     arena.execute([&] {
       tbb::parallel_for(0, count, [&](int i) {
-        sim::ScenarioOptions s;
+        sim::ScenarioOptions s = o.recording;
         const int k = first + i;
         s.seed = recording_seed(o.seed, k);
         s.out_dir = fmt::format("{}/scene-{}-{}", recordings, o.seed, k);
         s.duration_s = o.minutes * 60;
         s.objects = o.objects;
-        s.shelves = o.shelves;
-        s.hover_fraction = o.hover;
-        s.regrasp_fraction = o.regrasp;
-        s.early_glance_fraction = o.early_glance;
         if (!fs::exists(s.out_dir + "/ground_truth.json")) sim::write_scenario(s);  // a rerun keeps what is there
         made[k] = s.out_dir;
       });
@@ -135,10 +132,10 @@ int run_corpus(const CorpusOptions& o) {
   const json doc = {{"seed", o.seed},
                     {"minutes", o.minutes},
                     {"objects", o.objects},
-                    {"shelves", o.shelves},
-                    {"hover", o.hover},
-                    {"regrasp", o.regrasp},
-                    {"early_glance", o.early_glance},
+                    {"shelves", o.recording.shelves},
+                    {"hover", o.recording.hover_fraction},
+                    {"regrasp", o.recording.regrasp_fraction},
+                    {"early_glance", o.recording.early_glance_fraction},
                     {"target_sequences", o.sequences},
                     {"recordings", recs},
                     {"mocap", mocap},
@@ -167,25 +164,17 @@ void add_corpus(CLI::App& app, int& rc) {
   auto o = std::make_shared<CorpusOptions>();
   auto* c = app.add_subcommand("corpus", "a training corpus: generated recordings (+ the bundled mocap) curated into "
                                          "one dataset of at least --sequences sequences, with its test split");
-  c->add_option("--out", o->out, "folder: recordings/, dataset/, corpus.json")->required();
+  c->add_option("--out", o->out,
+                "folder: recordings/, dataset/, corpus.json (a rerun keeps the recordings it finds there: give "
+                "another folder for other recording options)")
+      ->required();
   c->add_option("--sequences", o->sequences, "curated sequences with motion to reach")->capture_default_str()->check(CLI::Range(1, 10'000'000));
   c->add_option("--seed", o->seed, "corpus seed (another seed: recordings that share nothing)")->capture_default_str();
   c->add_option("--minutes", o->minutes, "length of each generated recording")->capture_default_str()->check(CLI::Range(0.5, 600.0));
   c->add_option("--objects", o->objects, "objects per recording")->capture_default_str()->check(CLI::Range(1, 1000));
   c->add_option("--data", o->data, "data path whose mocap/ is added (when present)")->capture_default_str();
   c->add_flag("!--no-mocap", o->mocap, "generated recordings only");
-  c->add_flag("--shelves", o->shelves,
-              "recordings with shelf units (scenario --shelves; a new --out: a rerun keeps the recordings it finds)");
-  c->add_option("--hover", o->hover, "fraction of puts with a stop in the air first (scenario --hover)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  c->add_option("--regrasp", o->regrasp, "fraction of tasks with a let-go and regrasp (scenario --regrasp)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  c->add_option("--early-glance", o->early_glance,
-                "fraction of tasks with a glance at the future place before the lift (scenario --early-glance)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
+  add_recording_situations(c, o->recording);
   c->add_option("--jobs", o->jobs, "recordings generated at once (0 = all cores)");
   c->add_option("--threads", o->threads, "curation worker threads (0 = all cores)");
   c->add_option("--max-recordings", o->max_recordings, "stop generating after this many")->capture_default_str();

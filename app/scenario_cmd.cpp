@@ -7,6 +7,22 @@
 
 namespace pr::cli {
 
+void add_recording_situations(CLI::App* cmd, sim::ScenarioOptions& o) {
+  cmd->add_option("--hover", o.hover_fraction, "fraction of puts that stop 6 cm above the place before the set-down")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  cmd->add_option("--regrasp", o.regrasp_fraction,
+                  "fraction of tasks where the hand lets go and regrasps the resting object within a second")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  cmd->add_option("--early-glance", o.early_glance_fraction,
+                  "fraction of tasks with a glance at the future place before the lift (half of those puts unprimed)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  cmd->add_flag("--shelves", o.shelves,
+                "every third table a shelf unit: places on a high board (1.25 m) and a low one (0.38 m)");
+}
+
 void add_scenario(CLI::App& app, int& rc) {
   auto* cmd = app.add_subcommand(
       "scenario",
@@ -35,19 +51,7 @@ void add_scenario(CLI::App& app, int& rc) {
   cmd->add_option("--unprimed", o->unprimed_fraction, "fraction of events never looked at")->capture_default_str();
   cmd->add_option("--near-in", o->near_in_fraction, "fraction primed by a 2-4 cm near miss")->capture_default_str();
   cmd->add_option("--near-out", o->near_out_fraction, "fraction with an 8-12 cm miss only")->capture_default_str();
-  cmd->add_option("--hover", o->hover_fraction, "fraction of puts that stop 6 cm above the place before the set-down")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  cmd->add_option("--regrasp", o->regrasp_fraction,
-                  "fraction of tasks where the hand lets go and regrasps the resting object within a second")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  cmd->add_option("--early-glance", o->early_glance_fraction,
-                  "fraction of tasks with a glance at the future place before the lift (half of those puts unprimed)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  cmd->add_flag("--shelves", o->shelves,
-                "every third table a shelf unit: places on a high board (1.25 m) and a low one (0.38 m)");
+  add_recording_situations(cmd, *o);
   cmd->add_option("--jitter-mm", *jitter_mm, "object-pose tracker noise, millimetres (every row)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

@@ -92,7 +92,6 @@ int run_train(const TrainArgs& a) {
     o.joint_loss = a.joint_loss.value_or(fine_tune);
     o.velocity_loss = a.velocity_loss.value_or(0);
     o.foot_loss = a.foot_loss.value_or(0);
-    if (o.velocity_loss < 0 || o.foot_loss < 0) throw std::invalid_argument("--velocity-loss and --foot-loss are weights ≥ 0");
     o.max_frames = a.max_frames.value_or(fine_tune ? 256 : 150);
     o.random_crop = !fine_tune;
     o.seed = a.seed;
@@ -192,9 +191,11 @@ void add_train(CLI::App& app, int& rc) {
   cmd->add_option("--p-uncond", a->p_uncond, "probability of dropping the text (default 0.2)");
   cmd->add_option("--joint-loss", a->joint_loss, "add L_joint (default: when fine-tuning)");
   cmd->add_option("--velocity-loss", a->velocity_loss,
-                  "weight λ_vel of MDM's velocity loss on the joints' frame-to-frame displacements (default 0: off)");
+                  "weight λ_vel of MDM's velocity loss on the joints' frame-to-frame displacements (default 0: off)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--foot-loss", a->foot_loss,
-                  "weight λ_foot of MDM's foot-contact loss: planted feet of the ground truth stay still (default 0: off)");
+                  "weight λ_foot of MDM's foot-contact loss: planted feet of the ground truth stay still (default 0: off)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--time-to-arrival", a->time_to_arrival,
                   "fine-tuning: add the frames-to-the-end embedding (default: with a P&R condition; a deviation, README)");
   cmd->add_option("--injection", a->injection,

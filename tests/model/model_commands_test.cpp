@@ -207,6 +207,10 @@ TEST(ModelCommands, BadInputGetsClearErrors) {
   EXPECT_EQ(test::run_binary("train --dataset " + dataset() + " --size huge --out " + d + "/x.pt", d + "/3.log"), 64);
   EXPECT_FALSE(fs::exists(d + "/x.pt"));
   EXPECT_EQ(test::run_binary("train --dataset " + dataset() + " --device tpu --out " + d + "/x.pt", d + "/4.log"), 64);
+  // A loss weight below zero is refused by name before anything is trained.
+  EXPECT_EQ(test::run_binary("train --dataset " + dataset() + " --velocity-loss -1 --out " + d + "/x.pt", d + "/4v.log"), 64);
+  EXPECT_TRUE(test::contains(test::read_text(d + "/4v.log"), "--velocity-loss")) << test::read_text(d + "/4v.log");
+  EXPECT_FALSE(fs::exists(d + "/x.pt"));
   // A text-only model cannot optimise towards a goal it is not told.
   const std::string pre = d + "/pre.pt";
   ASSERT_EQ(test::run_binary("train --size tiny --dataset " + dataset() + " --steps 1 --batch 2 --out " + pre, d + "/5.log"), 0);

@@ -3,6 +3,7 @@
 // air at a time.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -57,6 +58,19 @@ eval::Motion motion(const std::vector<BodySample>& b) {
 }
 
 double horizontal(const Vec3& a, const Vec3& b) { return std::hypot(a.x() - b.x(), a.z() - b.z()); }
+
+// The body sample nearest in time to an event.
+const BodySample& nearest_sample(const std::vector<BodySample>& body, TimeNs t) {
+  return *std::min_element(body.begin(), body.end(), [&](const BodySample& a, const BodySample& b) {
+    return std::llabs(a.t - t) < std::llabs(b.t - t);
+  });
+}
+
+// How far the nearer wrist is from the event's grip point (4 cm above the box centre).
+double wrist_gap(const BodyPose& joints, const sim::TruthEvent& e) {
+  const Vec3 grip = e.target.center + Vec3(0, 0.04, 0);
+  return std::min((joints[20] - grip).norm(), (joints[21] - grip).norm());
+}
 
 TEST(ScenarioBody, TheGroundTruthWalksWithoutSkating) {
   for (std::uint64_t seed : {2u, 7u}) {
@@ -215,15 +229,12 @@ TEST(ScenarioBody, EveryGraspIsReachedAndTallPeopleBendTheirKnees) {
     const auto events = sim::read_ground_truth(dir);
     ASSERT_GT(events.size(), 4u) << "seed " << seed;
     for (const auto& e : events) {
-      const auto near = std::min_element(body.begin(), body.end(), [&](const BodySample& a, const BodySample& b) {
-        return std::llabs(a.t - e.t_event) < std::llabs(b.t - e.t_event);
-      });
-      ASSERT_LT(std::llabs(near->t - e.t_event), 60'000'000LL) << "seed " << seed;
-      const Vec3 grip = e.target.center + Vec3(0, 0.04, 0);
-      const double gap = std::min((near->joints[20] - grip).norm(), (near->joints[21] - grip).norm());
+      const BodySample& near = nearest_sample(body, e.t_event);
+      ASSERT_LT(std::llabs(near.t - e.t_event), 60'000'000LL) << "seed " << seed;
+      const double gap = wrist_gap(near.joints, e);
       EXPECT_LT(gap, 0.08) << "seed " << seed << " height " << height << " " << e.object << " at "
                            << e.t_event;
-      if (height > 1.85 && pelvis_standing - near->joints[0].y() > 0.03) saw_crouch = true;
+      if (height > 1.85 && pelvis_standing - near.joints[0].y() > 0.03) saw_crouch = true;
     }
   }
   EXPECT_TRUE(saw_tall);
@@ -244,11 +255,7 @@ TEST(ScenarioBody, ShelvesAreReachedHighAndLowWithoutSkatingAndMostEventsArePrim
     ASSERT_TRUE(skating.has_value());
     EXPECT_LE(*skating, 0.05) << "seed " << seed;
     for (const auto& e : sim::read_ground_truth(recording_dir(seed, true))) {
-      const auto near = std::min_element(body.begin(), body.end(), [&](const BodySample& a, const BodySample& b) {
-        return std::llabs(a.t - e.t_event) < std::llabs(b.t - e.t_event);
-      });
-      const Vec3 grip = e.target.center + Vec3(0, 0.04, 0);
-      const double gap = std::min((near->joints[20] - grip).norm(), (near->joints[21] - grip).norm());
+      const double gap = wrist_gap(nearest_sample(body, e.t_event).joints, e);
       EXPECT_LT(gap, 0.08) << "seed " << seed << " height " << height << " " << e.object << " at " << e.t_event
                            << " (place at " << e.target.min.y() << " m)";
       high += e.target.min.y() > 1.2;
