@@ -5,7 +5,8 @@
 //   odd:  the rest is the checkpoint's metadata JSON, written with a good micro model's tensors
 //         into a well-formed archive. The loader checks the zip's CRCs first, so byte mutations of
 //         a whole file rarely get past the container; this way every input reaches the checks after
-//         it (config ranges, the size bound, shapes, finiteness, versions).
+//         it (config ranges, the size bound, shapes, finiteness, versions). Metadata that
+//         parse_checkpoint_meta refuses stops there (what load_checkpoint would do after libtorch).
 // The only error the loader promises is a DataError naming the file. A checkpoint that loads must
 // then run one forward pass: what the loader accepts, the model can use.
 //
@@ -137,10 +138,20 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size == 0) return 0;
   const std::string& path = base().path;
   const char* rest = reinterpret_cast<const char*>(data + 1);
-  if (data[0] % 2 == 0)
+  if (data[0] % 2 == 0) {
     write_bytes(path, rest, size - 1);
-  else
-    write_archive(path, std::string(rest, size - 1), true);
+  } else {
+    // Metadata the loader refuses is refused by parse_checkpoint_meta, the function load_checkpoint
+    // hands the archive's text to: test it there alone, without libtorch writing and importing an
+    // archive around it (~60 ms an input; ~50 µs this way). What it accepts takes the whole path.
+    const std::string meta(rest, size - 1);
+    try {
+      parse_checkpoint_meta(path, meta);
+    } catch (const DataError&) {
+      return 0;
+    }
+    write_archive(path, meta, true);
+  }
   try {
     TrainingState s = load_checkpoint(path);
     use(s);

@@ -445,21 +445,10 @@ torch::Tensor feature_statistic(torch::serialize::InputArchive& root, const char
 
 }  // namespace
 
-// Everything a checkpoint says is checked before it sizes anything: a damaged or hostile file is a
-// DataError naming it (exit 65), never an allocation the file does not justify (fuzz/checkpoint_fuzz.cpp).
-TrainingState load_checkpoint(const std::string& path, torch::Device device) {
-  std::error_code ec;
-  const auto bytes = fs::file_size(path, ec);
-  if (ec) throw DataError(path, "no such checkpoint (" + ec.message() + ")");
-  check_checkpoint_archive(path);  // before libtorch, which crashes on some damaged archives
-  torch::serialize::InputArchive root;
+CheckpointMeta parse_checkpoint_meta(const std::string& path, const std::string& text) {
   nlohmann::json meta;
   try {
-    root.load_from(path, device);  // a checkpoint saved on another device loads onto this one
-    c10::IValue m;
-    root.read("meta", m);
-    if (!m.isString()) throw std::runtime_error("its meta is not text");
-    meta = nlohmann::json::parse(m.toStringRef());
+    meta = nlohmann::json::parse(text);
     if (!meta.is_object() || meta.value("format", "") != "primereach-checkpoint")
       throw std::runtime_error("not a primereach checkpoint");
   } catch (const std::exception& e) {
@@ -479,22 +468,55 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
                                       "or train again",
                                       m, kModelCode));
   try {
-    const ModelConfig config = ModelConfig::from_json(meta.at("config"));
-    Tokenizer tokenizer = Tokenizer::from_json(meta.at("tokenizer"));
-    const double needed = 4 * config.stored_values_lower_bound(static_cast<std::int64_t>(tokenizer.size()));
+    CheckpointMeta out;
+    out.config = ModelConfig::from_json(meta.at("config"));
+    out.tokenizer = Tokenizer::from_json(meta.at("tokenizer"));
+    const nlohmann::json& step = meta.at("step");
+    if (!step.is_number_integer() || step.get<std::int64_t>() < 0) throw std::runtime_error("its step is not a count");
+    out.step = step.get<std::int64_t>();
+    const nlohmann::json lr = meta.value("lr", nlohmann::json(1e-4));
+    if (!lr.is_number() || !(lr.get<double>() > 0 && lr.get<double>() < 1)) throw std::runtime_error("its lr is not in (0, 1)");
+    out.lr = lr.get<double>();
+    out.ema_only = meta.value("ema_only", false);
+    out.info = meta.value("info", nlohmann::json::object());
+    if (out.info.is_null()) out.info = nlohmann::json::object();  // a state that was never given any
+    if (!out.info.is_object()) throw std::runtime_error("its info is not an object");
+    return out;
+  } catch (const std::exception& e) {  // nlohmann's type errors, ModelConfig::check, the checks above
+    throw DataError(path, "not a usable checkpoint: " + std::string(e.what()).substr(0, 300));
+  }
+}
+
+// Everything a checkpoint says is checked before it sizes anything: a damaged or hostile file is a
+// DataError naming it (exit 65), never an allocation the file does not justify (fuzz/checkpoint_fuzz.cpp).
+TrainingState load_checkpoint(const std::string& path, torch::Device device) {
+  std::error_code ec;
+  const auto bytes = fs::file_size(path, ec);
+  if (ec) throw DataError(path, "no such checkpoint (" + ec.message() + ")");
+  check_checkpoint_archive(path);  // before libtorch, which crashes on some damaged archives
+  torch::serialize::InputArchive root;
+  std::string text;
+  try {
+    root.load_from(path, device);  // a checkpoint saved on another device loads onto this one
+    c10::IValue m;
+    root.read("meta", m);
+    if (!m.isString()) throw std::runtime_error("its meta is not text");
+    text = m.toStringRef();
+  } catch (const std::exception& e) {
+    throw DataError(path, "not a readable checkpoint (" + std::string(e.what()).substr(0, 200) + ")");
+  }
+  CheckpointMeta meta = parse_checkpoint_meta(path, text);
+  try {
+    const double needed = 4 * meta.config.stored_values_lower_bound(static_cast<std::int64_t>(meta.tokenizer.size()));
     if (needed > static_cast<double>(bytes))
       throw std::runtime_error(fmt::format("its config describes a network of at least {:.0f} bytes of weights, the "
                                            "file has {} bytes",
                                            needed, bytes));
-    const nlohmann::json& step = meta.at("step");
-    if (!step.is_number_integer() || step.get<std::int64_t>() < 0) throw std::runtime_error("its step is not a count");
-    const nlohmann::json lr = meta.value("lr", nlohmann::json(1e-4));
-    if (!lr.is_number() || !(lr.get<double>() > 0 && lr.get<double>() < 1)) throw std::runtime_error("its lr is not in (0, 1)");
     const torch::Tensor mean = feature_statistic(root, "mean"), std = feature_statistic(root, "std");
-    TrainingState s = new_training_state(config, std::move(tokenizer), mean, std, lr.get<double>(), device);
+    TrainingState s = new_training_state(meta.config, std::move(meta.tokenizer), mean, std, meta.lr, device);
     const auto built = layout_of(*s.ema);
     torch::serialize::InputArchive model, ema, optim;
-    s.ema_only = meta.value("ema_only", false);
+    s.ema_only = meta.ema_only;
     root.read("ema", ema);
     s.ema->load(ema);
     check_loaded(*s.ema, built, "ema");
@@ -511,12 +533,12 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
     s.model->to(device);
     s.ema->to(device);
     for (auto& p : s.ema->parameters()) p.set_requires_grad(false);
-    s.step = step.get<std::int64_t>();
-    s.info = meta.value("info", nlohmann::json::object());
+    s.step = meta.step;
+    s.info = std::move(meta.info);
     return s;
   } catch (const DataError&) {
     throw;
-  } catch (const std::exception& e) {  // nlohmann's type errors, libtorch's c10::Error, the checks above
+  } catch (const std::exception& e) {  // libtorch's c10::Error, the checks above
     throw DataError(path, "not a usable checkpoint: " + std::string(e.what()).substr(0, 300));
   }
 }

@@ -123,6 +123,23 @@ void write_checkpoint_archive(const std::string& path, const std::string& meta, 
 /// or infinite weights or statistics, optimiser moments that do not fit their parameters.
 TrainingState load_checkpoint(const std::string& path, torch::Device device = torch::kCPU);
 
+/// What a checkpoint's metadata text says, checked: the first half of load_checkpoint, which reads
+/// the text out of the archive and then calls this. Throws DataError naming `path` (the file the
+/// text came from) on what load_checkpoint refuses before it reads any tensor: text that is not a
+/// primereach checkpoint's, another format or model-code version, a config out of range, a bad
+/// tokenizer, step or lr. (The size bound needs the file and stays in load_checkpoint.) Separate so
+/// that the fuzz harness can give metadata that fails here to this alone, without libtorch
+/// writing and reading a whole archive around it (fuzz/checkpoint_fuzz.cpp).
+struct CheckpointMeta {
+  ModelConfig config;
+  Tokenizer tokenizer;
+  std::int64_t step = 0;
+  double lr = 1e-4;
+  bool ema_only = false;
+  nlohmann::json info;
+};
+CheckpointMeta parse_checkpoint_meta(const std::string& path, const std::string& text);
+
 /// Normalised features → joints [.., N, 22, 3] with a state's statistics.
 torch::Tensor joints_from_normalised(const torch::Tensor& x, const TrainingState& state);
 

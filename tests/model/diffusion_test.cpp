@@ -414,6 +414,48 @@ TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
   EXPECT_TRUE(test::contains(refusal(dir + "/absent.pt"), "absent.pt: no such checkpoint"));
 }
 
+// The fuzz harness gives refused metadata to parse_checkpoint_meta alone: it must refuse exactly
+// what load_checkpoint refuses from the same text, with the same message, and read the rest.
+TEST(Diffusion, TheMetadataCheckRefusesWhatTheLoaderRefusesWithTheSameMessage) {
+  const auto items = toy_corpus();
+  TrainingState s = tiny_state(Condition::none, items);
+  const std::string dir = test::temp_dir("ckpt-meta");
+  const nlohmann::json good = {{"format", "primereach-checkpoint"}, {"version", kCheckpointFormat},
+                               {"model_code", kModelCode},          {"config", s.config.to_json()},
+                               {"tokenizer", s.tokenizer.to_json()}, {"step", 12},
+                               {"lr", 3e-5},                         {"ema_only", true},
+                               {"info", {{"stage", "test"}}}};
+  const CheckpointMeta read = parse_checkpoint_meta("x.pt", good.dump());
+  EXPECT_EQ(read.config.to_json(), s.config.to_json());
+  EXPECT_EQ(read.tokenizer.size(), s.tokenizer.size());
+  EXPECT_EQ(read.step, 12);
+  EXPECT_DOUBLE_EQ(read.lr, 3e-5);
+  EXPECT_TRUE(read.ema_only);
+  EXPECT_EQ(read.info["stage"], "test");
+
+  std::vector<std::string> bad = {"{", "[]", R"({"format": "other"})"};
+  for (const auto& [key, value] : std::vector<std::pair<std::string, nlohmann::json>>{
+           {"version", 2}, {"model_code", "1"}, {"step", -1}, {"lr", 1.5}, {"ema_only", "yes"}, {"info", 3}}) {
+    nlohmann::json m = good;
+    m[key] = value;
+    bad.push_back(m.dump());
+  }
+  nlohmann::json heads = good;
+  heads["config"]["heads"] = 0;
+  bad.push_back(heads.dump());
+  nlohmann::json no_tokenizer = good;
+  no_tokenizer.erase("tokenizer");
+  bad.push_back(no_tokenizer.dump());
+  for (std::size_t i = 0; i < bad.size(); ++i) {
+    const std::string file = dir + "/bad" + std::to_string(i) + ".pt";
+    write_checkpoint_archive(file, bad[i], *s.ema, torch::zeros({kFeatureDim}), torch::ones({kFeatureDim}));
+    const std::string alone = test::error_of<DataError>([&] { parse_checkpoint_meta(file, bad[i]); }, "DataError");
+    const std::string loaded = test::error_of<DataError>([&] { load_checkpoint(file); }, "DataError");
+    EXPECT_EQ(alone, loaded) << bad[i];
+    EXPECT_TRUE(test::contains(alone, file + ": ")) << alone;
+  }
+}
+
 // libtorch 1.13 does not check the zip's CRC-32s and its TorchScript reader crashed (SIGSEGV in
 // ScriptTypeParser) on the fuzz harness's damaged checkpoint; the container is now checked first.
 TEST(Diffusion, ADamagedCheckpointIsADataErrorNamingTheFileAndTheMember) {
