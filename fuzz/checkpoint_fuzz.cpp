@@ -143,7 +143,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } else {
     // Metadata the loader refuses is refused by parse_checkpoint_meta, the function load_checkpoint
     // hands the archive's text to: test it there alone, without libtorch writing and importing an
-    // archive around it (~60 ms an input; ~50 µs this way). What it accepts takes the whole path.
+    // archive around it (~70 ms an input). What it accepts takes the whole path. The harness ran
+    // at 27 inputs/s before, ~4,000 since (docs/reliability.md).
     const std::string meta(rest, size - 1);
     try {
       parse_checkpoint_meta(path, meta);
