@@ -133,7 +133,9 @@ void ModelConfig::check() const {
   in("text_layers", text_layers, 0, kMaxModelLayers);
   in("text_heads", text_heads, 1, text_dim);
   in("text_ff", text_ff, 1, 4 * kMaxModelWidth);
-  in("max_text_tokens", max_text_tokens, 1, kMaxTextTokens);
+  // Every caption is at least [CLS] [SEP]: a table of one position loaded, then failed at first use
+  // (the checkpoint fuzz harness, docs/reliability.md).
+  in("max_text_tokens", max_text_tokens, 2, kMaxTextTokens);
   in("max_frames", max_frames, 1, kMaxModelFrames);
   if (latent % heads != 0) throw std::invalid_argument(fmt::format("config latent {} is not a multiple of heads {}", latent, heads));
   if (text_dim % text_heads != 0)

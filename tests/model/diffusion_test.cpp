@@ -391,6 +391,13 @@ TEST(Diffusion, ACheckpointWhoseContentsDoNotHoldIsRefusedNamingTheFile) {
   nlohmann::json fractional = meta;
   fractional["config"]["heads"] = 2.5;
   EXPECT_TRUE(test::contains(refusal(write("heads.pt", fractional, *s.ema, mean, std)), "config heads = 2.5 is not an integer"));
+  // A text table too short for [CLS] [SEP]: it used to load and then fail at the first caption with
+  // an error that named no file (the checkpoint fuzz harness's finding; fuzz/corpus/checkpoint/max-text-tokens-1).
+  nlohmann::json one_token = meta;
+  one_token["config"]["max_text_tokens"] = 1;
+  const std::string one_token_error = refusal(write("one-token.pt", one_token, *s.ema, mean, std));
+  EXPECT_TRUE(test::contains(one_token_error, "one-token.pt: not a usable checkpoint: config max_text_tokens = 1 is outside [2, "))
+      << one_token_error;
   nlohmann::json step = meta;
   step["step"] = "many";
   EXPECT_TRUE(test::contains(refusal(write("step.pt", step, *s.ema, mean, std)), "its step is not a count"));
