@@ -2,11 +2,11 @@
 //
 // The input's first byte picks how the rest is used:
 //   even: the rest is the checkpoint file itself (libtorch's zip archive and pickles, then ours);
-//   odd:  the rest is the checkpoint's metadata JSON, written with a good micro model's tensors
-//         into a well-formed archive. The loader checks the zip's CRCs first, so byte mutations of
-//         a whole file rarely get past the container; this way every input reaches the checks after
-//         it (config ranges, the size bound, shapes, finiteness, versions). Metadata that
-//         parse_checkpoint_meta refuses stops there (what load_checkpoint would do after libtorch).
+//   odd:  the rest is the checkpoint's metadata JSON, given with a good micro model's tensors to
+//         the loader's two halves (parse_checkpoint_meta, state_from_checkpoint). The loader checks
+//         the zip's CRCs first, so byte mutations of a whole file rarely get past the container;
+//         this way every input reaches the checks after it (versions, config ranges, the size
+//         bound, shapes, finiteness).
 // The only error the loader promises is a DataError naming the file. A checkpoint that loads must
 // then run one forward pass: what the loader accepts, the model can use.
 //
@@ -103,6 +103,37 @@ void use(TrainingState& s) {
   if (out.sizes() != torch::IntArrayRef({1, n, kFeatureDim})) std::abort();
 }
 
+// The base model's archive (all parts), opened once: odd inputs' metadata is given its tensors.
+struct GoodArchive {
+  torch::serialize::InputArchive root;
+  std::uintmax_t bytes = 0;
+};
+
+GoodArchive& good_archive() {
+  static GoodArchive good;
+  static const bool opened = [] {
+    write_archive(base().path, base_meta().dump(), true);
+    good.bytes = std::filesystem::file_size(base().path);
+    good.root.load_from(base().path);
+    std::filesystem::remove(base().path);
+    return true;
+  }();
+  (void)opened;
+  return good;
+}
+
+// Only the DataError naming the file is promised.
+template <class F>
+void expect_only_data_errors(F&& f) {
+  try {
+    f();
+  } catch (const DataError&) {
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "checkpoint: an exception the loader does not promise: %s\n", e.what());
+    std::abort();
+  }
+}
+
 }  // namespace
 
 // libtorch allocates thousands of small blocks per load: ASan's default 30-frame stack for each
@@ -131,6 +162,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   TrainingState s = load_checkpoint(base().path);
   use(s);
   std::filesystem::remove(base().path);
+  good_archive();
   return 0;
 }
 
@@ -140,27 +172,22 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const char* rest = reinterpret_cast<const char*>(data + 1);
   if (data[0] % 2 == 0) {
     write_bytes(path, rest, size - 1);
+    expect_only_data_errors([&] {
+      TrainingState s = load_checkpoint(path);
+      use(s);
+    });
+    std::filesystem::remove(path);
   } else {
-    // Metadata the loader refuses is refused by parse_checkpoint_meta, the function load_checkpoint
-    // hands the archive's text to: test it there alone, without libtorch writing and importing an
-    // archive around it (~70 ms an input). What it accepts takes the whole path. The harness ran
-    // at 27 inputs/s before, ~4,000 since (docs/reliability.md).
+    // The metadata text goes through load_checkpoint's two halves, parse_checkpoint_meta and
+    // state_from_checkpoint, with the good archive's tensors, without libtorch writing and
+    // importing an archive around each text (~70 ms an input, most of it TorchScript's import of
+    // an archive that is always the same). The harness ran at 27 inputs/s that way.
     const std::string meta(rest, size - 1);
-    try {
-      parse_checkpoint_meta(path, meta);
-    } catch (const DataError&) {
-      return 0;
-    }
-    write_archive(path, meta, true);
+    GoodArchive& good = good_archive();
+    expect_only_data_errors([&] {
+      TrainingState s = state_from_checkpoint(path, parse_checkpoint_meta(path, meta), good.root, good.bytes + meta.size());
+      use(s);
+    });
   }
-  try {
-    TrainingState s = load_checkpoint(path);
-    use(s);
-  } catch (const DataError&) {
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "checkpoint: an exception the loader does not promise: %s\n", e.what());
-    std::abort();
-  }
-  std::filesystem::remove(path);
   return 0;
 }

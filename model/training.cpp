@@ -505,7 +505,11 @@ TrainingState load_checkpoint(const std::string& path, torch::Device device) {
   } catch (const std::exception& e) {
     throw DataError(path, "not a readable checkpoint (" + std::string(e.what()).substr(0, 200) + ")");
   }
-  CheckpointMeta meta = parse_checkpoint_meta(path, text);
+  return state_from_checkpoint(path, parse_checkpoint_meta(path, text), root, bytes, device);
+}
+
+TrainingState state_from_checkpoint(const std::string& path, CheckpointMeta meta, torch::serialize::InputArchive& root,
+                                    std::uintmax_t bytes, torch::Device device) {
   try {
     const double needed = 4 * meta.config.stored_values_lower_bound(static_cast<std::int64_t>(meta.tokenizer.size()));
     if (needed > static_cast<double>(bytes))

@@ -139,6 +139,12 @@ struct CheckpointMeta {
   nlohmann::json info;
 };
 CheckpointMeta parse_checkpoint_meta(const std::string& path, const std::string& text);
+/// The second half of load_checkpoint: the state `meta` describes, built from the tensors of `root`,
+/// an archive opened from `path` (`bytes`: its file's size, the bound on the network a config may
+/// ask for). Throws DataError naming `path` when they do not hold (load_checkpoint's list above).
+/// The fuzz harness calls it with its one good archive, opened once, under each metadata text.
+TrainingState state_from_checkpoint(const std::string& path, CheckpointMeta meta, torch::serialize::InputArchive& root,
+                                    std::uintmax_t bytes, torch::Device device = torch::kCPU);
 
 /// Normalised features → joints [.., N, 22, 3] with a state's statistics.
 torch::Tensor joints_from_normalised(const torch::Tensor& x, const TrainingState& state);
