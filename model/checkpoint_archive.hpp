@@ -15,8 +15,10 @@
 namespace pr::model {
 
 /// Throws DataError (path, or path plus the member) unless `path` is a zip archive whose local and
-/// central headers agree, whose every member matches its CRC-32, and whose compressed members
-/// (libtorch deflates its code and pickles, and stores tensors) inflate to at most 16 MiB each.
+/// central headers agree, whose every member matches its CRC-32, whose compressed members
+/// (libtorch deflates its code and pickles, and stores tensors) inflate to at most 16 MiB each,
+/// whose end record and zip64 end record say the same, and which is laid out as libtorch's reader
+/// needs (one folder, a version record it reads): where that reader throws, it leaks.
 void check_checkpoint_archive(const std::string& path);
 
 }  // namespace pr::model

@@ -1,9 +1,12 @@
 // The diffusion model at a tiny size: schedule values (diffusion-model.md §5), mask plumbing,
 // guidance, DDIM determinism, training, checkpoints and resuming, and DNO (dno.md).
+#include <cstring>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <limits>
 #include <gtest/gtest.h>
+#include <zip.h>
 
 #include "model/fast_ops.hpp"
 #include "model/denoiser.hpp"
@@ -490,6 +493,72 @@ TEST(Diffusion, ADamagedCheckpointIsADataErrorNamingTheFileAndTheMember) {
   std::ofstream(dir + "/truncated.pt", std::ios::binary) << file.substr(0, file.size() / 3);
   EXPECT_TRUE(test::contains(test::error_of<DataError>([&] { load_checkpoint(dir + "/truncated.pt"); }, "DataError"),
                              "truncated.pt: not a readable checkpoint (its zip container:"));
+  // The zip64 end record and the classic one must agree: libzip reads one, libtorch's reader the
+  // other. The fuzz harness's input, whose zip64 record says 0 members (libtorch then threw and
+  // leaked its reader), and the same edit made on a good file.
+  std::ifstream leak(std::string(PR_TESTDATA_DIR) + "/../../fuzz/corpus/checkpoint/zip64-end-record-says-no-members",
+                     std::ios::binary);
+  ASSERT_TRUE(leak);
+  std::string leaked((std::istreambuf_iterator<char>(leak)), std::istreambuf_iterator<char>());
+  std::ofstream(dir + "/zip64.pt", std::ios::binary) << leaked.substr(1);
+  const std::string zip64_error = test::error_of<DataError>([&] { load_checkpoint(dir + "/zip64.pt"); }, "DataError");
+  EXPECT_TRUE(test::contains(zip64_error, "zip64.pt: not a readable checkpoint (its zip container: the end records disagree: 0 members"))
+      << zip64_error;
+  std::ifstream again(dir + "/good.pt", std::ios::binary);
+  std::string edited((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>());
+  const std::size_t record = edited.rfind(std::string("PK\x06\x06", 4));
+  ASSERT_NE(record, std::string::npos) << "libtorch writes a zip64 end record";
+  for (std::size_t i = 24; i < 56; ++i) edited[record + i] = 0;  // no members, no central directory
+  std::ofstream(dir + "/edited.pt", std::ios::binary) << edited;
+  const std::string edited_error = test::error_of<DataError>([&] { load_checkpoint(dir + "/edited.pt"); }, "DataError");
+  EXPECT_TRUE(test::contains(edited_error, "edited.pt: not a readable checkpoint (its zip container: the end records disagree"))
+      << edited_error;
+}
+
+// What libtorch's reader throws on once it has opened the zip is refused before it, because where
+// it throws it leaks its half-built reader: a file version it does not read, no version record,
+// a first member outside a folder. Each archive is a good one edited with libzip (CRCs correct).
+TEST(Diffusion, ACheckpointLaidOutOtherwiseThanLibtorchReadsIsRefusedBeforeIt) {
+  const std::string dir = test::temp_dir("ckpt-layout");
+  TrainingState s = tiny_state();
+  save_checkpoint(dir + "/good.pt", s, true);
+  // A copy of good.pt edited by `edit`, and what loading it says.
+  const auto copy_edited = [&](const std::string& name, const std::function<void(zip_t*)>& edit) {
+    const std::string file = dir + "/" + name;
+    fs::copy_file(dir + "/good.pt", file);
+    int code = 0;
+    zip_t* z = zip_open(file.c_str(), 0, &code);
+    EXPECT_NE(z, nullptr) << code;
+    if (z) {
+      edit(z);
+      EXPECT_EQ(zip_close(z), 0) << zip_strerror(z);
+    }
+    return file;
+  };
+  const auto edited = [&](const std::string& name, const std::function<void(zip_t*)>& edit) {
+    const std::string file = copy_edited(name, edit);
+    return test::error_of<DataError>([&] { load_checkpoint(file); }, "DataError");
+  };
+  const auto version = [](const char* text) {
+    return [text](zip_t* z) {
+      const zip_int64_t i = zip_name_locate(z, "good.pt/version", 0);
+      ASSERT_GE(i, 0);
+      zip_source_t* src = zip_source_buffer(z, text, std::strlen(text), 0);
+      ASSERT_EQ(zip_file_replace(z, static_cast<zip_uint64_t>(i), src, 0), 0) << zip_strerror(z);
+    };
+  };
+  for (const char* text : {"11\n", "0\n", "x"}) {
+    const std::string error = edited(std::string("v") + (text[0] == 'x' ? "x" : text[0] == '0' ? "0" : "11") + ".pt", version(text));
+    EXPECT_TRUE(test::contains(error, ".pt: not a readable checkpoint (its libtorch file version is not one of 1..10")) << error;
+  }
+  const std::string missing = edited("unversioned.pt", [](zip_t* z) {
+    ASSERT_EQ(zip_delete(z, static_cast<zip_uint64_t>(zip_name_locate(z, "good.pt/version", 0))), 0);
+  });
+  EXPECT_TRUE(test::contains(missing, "unversioned.pt: not a readable checkpoint (zip member good.pt/version is missing)")) << missing;
+  const std::string loose = edited("loose.pt", [](zip_t* z) { ASSERT_EQ(zip_file_rename(z, 0, "loose", 0), 0); });
+  EXPECT_TRUE(test::contains(loose, "loose.pt: not a readable checkpoint (zip member loose is not in a folder")) << loose;
+  // The same edit writing the version libtorch wrote (3) loads: the edits, not libzip's rewrite, are refused.
+  EXPECT_NO_THROW(load_checkpoint(copy_edited("rewritten.pt", version("3\n"))));
 }
 
 TEST(Diffusion, ResumeContinuesIdentically) {
