@@ -391,7 +391,13 @@ DenoiserImpl::DenoiserImpl(const ModelConfig& c, std::int64_t vocab) : config_(c
   for (int i = 0; i < c.layers; ++i) layers_->push_back(DecoderLayer(d, c.heads, c.ff, c.dropout));
   output_ = register_module("output_process", torch::nn::Linear(d, kFeatureDim));
   pos_drop_ = register_module("position_dropout", torch::nn::Dropout(c.dropout));
-  pe_ = sinusoidal_table(c.max_frames, d);  // not a parameter: not learned, not saved
+  // Not a parameter: not learned, not saved. The same table gives the timestep token PE[t] (MDM),
+  // so it has a row for every step whatever max_frames says: a config of max_frames 1 loaded and
+  // then failed at the first step past 0 (the checkpoint fuzz harness). A row depends only on its
+  // index, so a longer table changes no output.
+  constexpr int kTimestepRows = 1000;  // T is 50
+  max_frames_ = c.max_frames;
+  pe_ = sinusoidal_table(std::max(c.max_frames, kTimestepRows), d);
 }
 
 torch::Tensor DenoiserImpl::encode_text(const TokenBatch& tokens, const torch::Tensor& drop) {
@@ -404,7 +410,7 @@ torch::Tensor DenoiserImpl::encode_text(const TokenBatch& tokens, const torch::T
 torch::Tensor DenoiserImpl::forward(const torch::Tensor& x_t, const torch::Tensor& t, const Conditioning& c) {
   const auto n = x_t.size(1);
   TORCH_CHECK(x_t.size(2) == kFeatureDim, "motion must be [B, N, 263]");
-  TORCH_CHECK(n <= pe_.size(0), "at most ", pe_.size(0), " frames");
+  TORCH_CHECK(n <= max_frames_, "at most ", max_frames_, " frames");
   if (pe_.device() != x_t.device()) pe_ = pe_.to(x_t.device());
   // Timestep token e_t = MLP(PE[t]); memory z_t = text_proj(text) + e_t, then z̃_t = z_t + p with
   // p = Linear(c) (add), or z̃_t = z_t + DecoderLayer(z_t, memory = p) (the CA ablation).

@@ -183,7 +183,8 @@ class DenoiserImpl : public torch::nn::Module {
   DecoderLayer condition_layer_{nullptr};  // Injection::cross_attention only
   torch::nn::ModuleList layers_;
   torch::nn::Dropout pos_drop_{nullptr};
-  torch::Tensor pe_;
+  torch::Tensor pe_;  // rows: max(max_frames, kTimestepRows)
+  std::int64_t max_frames_ = 0;
 };
 TORCH_MODULE(Denoiser);
 

@@ -561,6 +561,28 @@ TEST(Diffusion, ACheckpointLaidOutOtherwiseThanLibtorchReadsIsRefusedBeforeIt) {
   EXPECT_NO_THROW(load_checkpoint(copy_edited("rewritten.pt", version("3\n"))));
 }
 
+// The timestep token is PE[t] from the frames' positional table: a config of max_frames 1 (the
+// checkpoint fuzz harness's input) loaded and then failed at t = 1 with "index out of range".
+TEST(Diffusion, TheTimestepTokenHasARowForEveryStepWhateverMaxFramesSays) {
+  ModelConfig cfg = ModelConfig::named("tiny");
+  cfg.max_frames = 1;
+  Tokenizer tok;
+  tok.extend({"The person moves across and picks an object."});
+  TrainingState s = new_training_state(cfg, tok, torch::zeros({kFeatureDim}), torch::ones({kFeatureDim}), 1e-3, torch::kCPU);
+  torch::NoGradGuard ng;
+  const Conditioning c = conditioning_for(s, 1, 1);
+  EXPECT_NO_THROW(s.model->forward(torch::zeros({1, 1, kFeatureDim}), torch::full({1}, 49, torch::kInt64), c));
+  const Conditioning two = conditioning_for(s, 1, 2);
+  try {
+    s.model->forward(torch::zeros({1, 2, kFeatureDim}), torch::full({1}, 49, torch::kInt64), two);
+    ADD_FAILURE() << "two frames in a model of max_frames 1";
+  } catch (const std::exception& e) {
+    EXPECT_TRUE(test::contains(e.what(), "at most 1 frames")) << e.what();
+  }
+  // A row depends on its index only: the longer table changes no output of a longer max_frames.
+  EXPECT_TRUE(torch::equal(sinusoidal_table(60, 16), sinusoidal_table(1000, 16).slice(0, 0, 60)));
+}
+
 TEST(Diffusion, ResumeContinuesIdentically) {
   const auto items = toy_corpus();
   const Schedule sch = Schedule::cosine(50);
