@@ -48,7 +48,7 @@ void check_end_records(const std::string& path, std::uint64_t members) {
   if (end >= 20 && tail.compare(end - 20, 4, std::string("PK\x06\x07", 4)) == 0) {
     const std::uint64_t record_at = little_endian(tail, end - 20 + 8, 8);
     std::string record(56, '\0');
-    if (record_at <= size - 56) {
+    if (size >= 56 && record_at <= size - 56) {
       in.seekg(static_cast<std::streamoff>(record_at));
       in.read(record.data(), 56);
     }
@@ -87,14 +87,13 @@ void check_torch_layout(const std::string& path, zip_t* archive, zip_int64_t mem
                                                             &zip_fclose);
   char text[32] = {};
   const zip_int64_t n = member ? zip_fread(member.get(), text, sizeof text - 1) : -1;
-  // As libtorch reads it (std::stoull): leading blanks, then digits.
+  const std::size_t length = n > 0 ? static_cast<std::size_t>(n) : 0;
+  // As libtorch reads it (std::stoull): leading blanks, then digits (six at most: far past 10).
   std::size_t i = 0;
-  while (i < static_cast<std::size_t>(std::max<zip_int64_t>(n, 0)) && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
+  while (i < length && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
   std::uint64_t value = 0;
   std::size_t digits = 0;
-  for (; i < static_cast<std::size_t>(std::max<zip_int64_t>(n, 0)) && std::isdigit(static_cast<unsigned char>(text[i])) &&
-         digits < 6;
-       ++i, ++digits)
+  for (; i < length && std::isdigit(static_cast<unsigned char>(text[i])) && digits < 6; ++i, ++digits)
     value = value * 10 + static_cast<std::uint64_t>(text[i] - '0');
   if (digits == 0 || value < kMinTorchFileVersion || value > kMaxTorchFileVersion)
     unreadable(path, fmt::format("its libtorch file version is not one of {}..{} that libtorch 1.13 reads",
