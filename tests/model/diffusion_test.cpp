@@ -496,16 +496,14 @@ TEST(Diffusion, ADamagedCheckpointIsADataErrorNamingTheFileAndTheMember) {
   // The zip64 end record and the classic one must agree: libzip reads one, libtorch's reader the
   // other. The fuzz harness's input, whose zip64 record says 0 members (libtorch then threw and
   // leaked its reader), and the same edit made on a good file.
-  std::ifstream leak(std::string(PR_TESTDATA_DIR) + "/../../fuzz/corpus/checkpoint/zip64-end-record-says-no-members",
-                     std::ios::binary);
-  ASSERT_TRUE(leak);
-  std::string leaked((std::istreambuf_iterator<char>(leak)), std::istreambuf_iterator<char>());
+  const std::string leaked =
+      test::read_text(std::string(PR_TESTDATA_DIR) + "/../../fuzz/corpus/checkpoint/zip64-end-record-says-no-members");
+  ASSERT_GT(leaked.size(), 1000u);
   std::ofstream(dir + "/zip64.pt", std::ios::binary) << leaked.substr(1);
   const std::string zip64_error = test::error_of<DataError>([&] { load_checkpoint(dir + "/zip64.pt"); }, "DataError");
   EXPECT_TRUE(test::contains(zip64_error, "zip64.pt: not a readable checkpoint (its zip container: the end records disagree: 0 members"))
       << zip64_error;
-  std::ifstream again(dir + "/good.pt", std::ios::binary);
-  std::string edited((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>());
+  std::string edited = test::read_text(dir + "/good.pt");
   const std::size_t record = edited.rfind(std::string("PK\x06\x06", 4));
   ASSERT_NE(record, std::string::npos) << "libtorch writes a zip64 end record";
   for (std::size_t i = 24; i < 56; ++i) edited[record + i] = 0;  // no members, no central directory
