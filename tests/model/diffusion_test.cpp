@@ -545,8 +545,8 @@ TEST(Diffusion, ACheckpointLaidOutOtherwiseThanLibtorchReadsIsRefusedBeforeIt) {
       ASSERT_EQ(zip_file_replace(z, static_cast<zip_uint64_t>(i), src, 0), 0) << zip_strerror(z);
     };
   };
-  for (const char* text : {"11\n", "0\n", "x"}) {
-    const std::string error = edited(std::string("v") + (text[0] == 'x' ? "x" : text[0] == '0' ? "0" : "11") + ".pt", version(text));
+  for (const auto& [name, text] : std::vector<std::pair<std::string, const char*>>{{"v11.pt", "11\n"}, {"v0.pt", "0\n"}, {"vx.pt", "x"}}) {
+    const std::string error = edited(name, version(text));
     EXPECT_TRUE(test::contains(error, ".pt: not a readable checkpoint (its libtorch file version is not one of 1..10")) << error;
   }
   const std::string missing = edited("unversioned.pt", [](zip_t* z) {
