@@ -14,7 +14,9 @@
 #
 # Environment: FUZZ_SEED (libFuzzer's -seed; 0, the default, picks one; CI gives 1 with FUZZ_RUNS,
 # so its runs are the same every time), FUZZ_JOBS (harnesses run side by side, default 1),
-# FUZZ_TIMEOUT (s per input, 10),
+# FUZZ_FORK (processes per harness, default 1: with N > 1, libFuzzer's -fork=N runs N fuzzing
+# processes on one corpus and FUZZ_RUNS counts the executions of all of them; unlike fork mode's
+# default, a crash, hang or out-of-memory still stops the run), FUZZ_TIMEOUT (s per input, 10),
 # FUZZ_RSS_MB (2048), FUZZ_MAX_LEN (bytes per input, 65536), BUILD (build-fuzz).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -45,9 +47,11 @@ run_one() {
   cp -n fuzz/corpus/"$name"/* "$corpus"/ 2>/dev/null || true
   local limit=(-max_total_time="$SECONDS_EACH")
   [ -n "${FUZZ_RUNS:-}" ] && limit=(-runs="$FUZZ_RUNS")
+  local fork=()
+  [ "${FUZZ_FORK:-1}" -gt 1 ] && fork=(-fork="$FUZZ_FORK" -ignore_crashes=0 -ignore_timeouts=0 -ignore_ooms=0)
   # Leaks are checked at exit of each input (detect_leaks); UBSan findings abort.
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-    "$BUILD/fuzz/${name}_fuzz" "${limit[@]}" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
+    "$BUILD/fuzz/${name}_fuzz" "${limit[@]}" "${fork[@]}" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
     -max_len="${FUZZ_MAX_LEN:-65536}" -seed="${FUZZ_SEED:-0}" -print_final_stats=1 -artifact_prefix="$BUILD/findings/$name-" \
     "$corpus" >"$logf" 2>&1
 }
@@ -71,6 +75,11 @@ for name in "${HARNESSES[@]}"; do
   logf="$BUILD/logs/$name.log"
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$logf" | tail -1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$logf" | tail -1)
+  if [ "${FUZZ_FORK:-1}" -gt 1 ]; then  # fork mode prints no stat:: lines, a "#N: ... time: Ss" per job
+    execs=$(grep -ao '^#[0-9]*:' "$logf" | tail -1 | tr -d '#:')
+    secs=$(grep -a '^#[0-9]*:' "$logf" | tail -1 | sed -n 's/.* time: \([0-9]*\)s job.*/\1/p')
+    [ -n "$execs" ] && [ "${secs:-0}" -gt 0 ] && rate=$((execs / secs))
+  fi
   cov=$(grep -ao 'cov: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
   ft=$(grep -ao 'ft: [0-9]*' "$logf" | tail -1 | cut -d' ' -f2)
   files=$(find "$BUILD/corpus/$name" -type f | wc -l)
