@@ -24,7 +24,9 @@ SECONDS_EACH=${1:-60}
 shift || true
 BUILD=${BUILD:-build-fuzz}
 JOBS=${FUZZ_JOBS:-1}
+FORK=${FUZZ_FORK:-1}
 log() { echo "fuzz: $*" >&2; }
+[[ "$FORK" =~ ^[1-9][0-9]*$ ]] || { log "FUZZ_FORK must be a whole number of processes, 1 or more (got '$FORK')"; exit 2; }
 
 command -v clang++ >/dev/null || { log "clang++ is missing (scripts/install-deps.sh installs clang and libclang-rt-14-dev)"; exit 2; }
 if [ ! -f "$BUILD/CMakeCache.txt" ]; then
@@ -48,7 +50,7 @@ run_one() {
   local limit=(-max_total_time="$SECONDS_EACH")
   [ -n "${FUZZ_RUNS:-}" ] && limit=(-runs="$FUZZ_RUNS")
   local fork=()
-  [ "${FUZZ_FORK:-1}" -gt 1 ] && fork=(-fork="$FUZZ_FORK" -ignore_crashes=0 -ignore_timeouts=0 -ignore_ooms=0)
+  [ "$FORK" -gt 1 ] && fork=(-fork="$FORK" -ignore_crashes=0 -ignore_timeouts=0 -ignore_ooms=0)
   # Leaks are checked at exit of each input (detect_leaks); UBSan findings abort.
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
     "$BUILD/fuzz/${name}_fuzz" "${limit[@]}" "${fork[@]}" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
@@ -75,7 +77,7 @@ for name in "${HARNESSES[@]}"; do
   logf="$BUILD/logs/$name.log"
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$logf" | tail -1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$logf" | tail -1)
-  if [ "${FUZZ_FORK:-1}" -gt 1 ]; then  # fork mode prints no stat:: lines, a "#N: ... time: Ss" per job
+  if [ "$FORK" -gt 1 ]; then  # fork mode prints no stat:: lines, a "#N: ... time: Ss" per job
     execs=$(grep -ao '^#[0-9]*:' "$logf" | tail -1 | tr -d '#:')
     secs=$(grep -a '^#[0-9]*:' "$logf" | tail -1 | sed -n 's/.* time: \([0-9]*\)s job.*/\1/p')
     [ -n "$execs" ] && [ "${secs:-0}" -gt 0 ] && rate=$((execs / secs))
