@@ -176,6 +176,16 @@ struct BodyScope {
   const flow::graph* g;
   ~BodyScope() { handed_over(g); }
 };
+// And a serial body (a serial node's or an input_node's) happens before that body's next call,
+// which TBB may run on another thread: a node's own state (a Node, the tally's set of seen items)
+// passes from one call to the next. `state` is what the calls share.
+struct SerialBody {
+  const void* state;
+  explicit SerialBody(const void* s) : state(s) { taken_over(state); }
+  ~SerialBody() { handed_over(state); }
+  SerialBody(const SerialBody&) = delete;
+  SerialBody& operator=(const SerialBody&) = delete;
+};
 void wait_quiet(flow::graph& g) {
   g.wait_for_all();
   taken_over(&g);
@@ -337,6 +347,7 @@ std::unique_ptr<MFNode> wrap(flow::graph& g, NodeRunner* r) {
   r->stage = "node " + r->node->type();
   return std::make_unique<MFNode>(g, flow::serial, [r, gp = &g](const Envelope& e, MFNode::output_ports_type& ports) {
     BodyScope body{gp};
+    SerialBody serial{r};
     taken_over(e);
     r->ports = &ports;
     Stopwatch w(r->profile, &r->stage);
@@ -358,6 +369,7 @@ SourceRunner* add_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   SourceRunner* raw = runner.get();
   b.inputs.push_back(std::make_unique<flow::input_node<SourceItem>>(b.g, [raw, gp = &b.g](tbb::flow_control& fc) {
     BodyScope body{gp};
+    SerialBody serial{raw};
     return raw->next(fc);
   }));
   flow::make_edge(*b.inputs.back(), *b.limiters.back());
@@ -382,6 +394,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   const flow::graph* gp = &b.g;
   r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p, gp](tbb::flow_control& fc) {
     BodyScope body{gp};
+    SerialBody serial{&p->next_index};
     ChunkItem item;
     if (p->ended) {
       fc.stop();
@@ -427,6 +440,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   r->order = std::make_unique<flow::multifunction_node<ChunkItem, std::tuple<SourceItem>>>(
       b.g, flow::serial, [p, gp](const ChunkItem& item, auto& ports) {
         BodyScope body{gp};
+        SerialBody serial{p};
         taken_over(item.parsed.get());
         std::vector<Envelope> out;
         {
@@ -589,6 +603,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
   Counters* counters = &b->counters;
   b->sink = std::make_unique<flow::function_node<Envelope>>(b->g, flow::serial, [counters, gp = &b->g](const Envelope& e) {
     BodyScope body{gp};
+    SerialBody serial{counters};
     taken_over(e);
     tally(*counters, e);
   });
@@ -705,6 +720,7 @@ RunStats run_graph(const GraphSpec& spec, const RunOptions& opt) {
       StreamMerger* merger = b->mergers.back().get();
       auto merge = std::make_unique<MergeNode>(b->g, flow::serial, [merger, gp = &b->g](const SourceItem& it, MergeNode::output_ports_type& p) {
         BodyScope body{gp};
+        SerialBody serial{merger};
         taken_over(it.env);
         if (it.end) merger->end(it.source);
         else merger->push(it.source, it.env);
