@@ -394,7 +394,7 @@ void add_parallel_source(Built& b, std::unique_ptr<Source> src, std::size_t inde
   const flow::graph* gp = &b.g;
   r->input = std::make_unique<flow::input_node<ChunkItem>>(b.g, [p, gp](tbb::flow_control& fc) {
     BodyScope body{gp};
-    SerialBody serial{&p->next_index};
+    SerialBody serial{&p->next_index};  // not p: the ordering body below keys on p and runs beside this one
     ChunkItem item;
     if (p->ended) {
       fc.stop();
