@@ -50,9 +50,18 @@ pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 of datasets in evaluation results
 
+# Unity builds: each target's sources are compiled in batches of 8, so that the heavy headers
+# (libtorch, nlohmann-json, Eigen, TBB) are parsed and their templates compiled once a batch rather
+# than once a file: a clean build in about half the time (docs/benchmarks.md, "Build and CI").
+# -DPR_UNITY_BUILD=OFF compiles file by file (for a tool that wants one file at a time).
+option(PR_UNITY_BUILD "Compile each target's sources in batches (unity build)" ON)
+set(CMAKE_UNITY_BUILD ${PR_UNITY_BUILD})
+set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
+
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  add_compile_options(-Wno-restrict)
+  # -Wsubobject-linkage: in a unity batch gcc takes a .cpp's anonymous-namespace types for a header's.
+  add_compile_options(-Wno-restrict -Wno-subobject-linkage)
 endif()
 
 # messages/: plain data types and their msgpack codec.

@@ -24,7 +24,7 @@
 #include "nodes/io/sorted_merge.hpp"
 
 namespace fs = std::filesystem;
-using json = nlohmann::ordered_json;
+using ordered_json = nlohmann::ordered_json;  // keys keep their order: stable files
 
 namespace pr {
 
@@ -57,7 +57,7 @@ std::map<std::string, std::string> split_recordings(std::vector<std::string> ids
 
 namespace {
 
-json vec(const Vec3& v) { return json::array({v.x(), v.y(), v.z()}); }
+ordered_json vec(const Vec3& v) { return ordered_json::array({v.x(), v.y(), v.z()}); }
 
 std::vector<float> frames_f32(const std::vector<BodyPose>& joints, std::size_t from, std::size_t to) {
   std::vector<float> out;
@@ -152,7 +152,7 @@ std::string error_key(const std::string& node, const std::string& where, const s
 }
 
 std::string error_line(const ErrorReport& e) {
-  return json{{"type", "error"}, {"node", e.node}, {"where", e.where}, {"message", e.message}}.dump() + "\n";
+  return ordered_json{{"type", "error"}, {"node", e.node}, {"where", e.where}, {"message", e.message}}.dump() + "\n";
 }
 
 std::string journal_of(const std::string& out) { return (fs::path(out) / "journal.jsonl").string(); }
@@ -168,13 +168,13 @@ const std::string& side_of(const std::map<std::string, std::map<std::string, std
 }
 
 // The sequence's index.json object, less "split" (known only once all recordings are).
-json sequence_entry(const Sequence& s, const SequenceStats& st) {
-  json t = {{"center", vec(s.event.target.center)}};
+ordered_json sequence_entry(const Sequence& s, const SequenceStats& st) {
+  ordered_json t = {{"center", vec(s.event.target.center)}};
   if (s.event.target.has_box) {
     t["min"] = vec(s.event.target.min);
     t["max"] = vec(s.event.target.max);
   }
-  json j = {{"id", s.id},
+  ordered_json j = {{"id", s.id},
             {"dataset", s.dataset},
             {"recording", s.recording},
             {"object", s.event.object},
@@ -183,7 +183,7 @@ json sequence_entry(const Sequence& s, const SequenceStats& st) {
             {"event_source", s.event.source},
             {"t_event", ns_to_s(s.event.t_event)},
             {"t_prime", ns_to_s(s.t_prime)},
-            {"window_start", s.event.window_start == kNoTime ? json(nullptr) : json(ns_to_s(s.event.window_start))},
+            {"window_start", s.event.window_start == kNoTime ? ordered_json(nullptr) : ordered_json(ns_to_s(s.event.window_start))},
             {"prime_kind", s.prime_kind},
             {"prime_frame", s.prime_frame},
             {"first_frame", s.first_frame},
@@ -324,7 +324,7 @@ void DatasetWriter::write_sequence(const Sequence& s) {
     const auto n = static_cast<Eigen::Index>(s.features.size() / motion::kFeatureDim);
     feature_stats_[s.dataset + "/" + s.recording].add(Eigen::Map<const motion::Features>(s.features.data(), n, motion::kFeatureDim));
   }
-  const json j = sequence_entry(s, st);
+  const ordered_json j = sequence_entry(s, st);
   if (live_) {
     // The files are durable before the line that says the sequence is complete.
     std::set<std::string> folders;
@@ -333,7 +333,7 @@ void DatasetWriter::write_sequence(const Sequence& s) {
       folders.insert(fs::path(f).parent_path().string());
     }
     for (const auto& d : folders) sync_path(d);
-    json line = {{"type", "sequence"}};
+    ordered_json line = {{"type", "sequence"}};
     line.update(j);
     const std::string text = line.dump() + "\n";
     metas_.push_back({s.id, s.dataset, s.recording, append_journal(text), text.size()});
@@ -394,13 +394,13 @@ void DatasetWriter::process_message(const Envelope& in, Emitter&) {
           ++other_duplicates_;
           break;
         }
-        const json line = {{"type", "discard"},
+        const ordered_json line = {{"type", "discard"},
                            {"dataset", r.dataset},
                            {"recording", r.recording},
                            {"key", d->event.key},
                            {"action", action},
                            {"t_event_ns", d->event.t_event},
-                           {"window_start_ns", d->event.window_start == kNoTime ? json(nullptr) : json(d->event.window_start)},
+                           {"window_start_ns", d->event.window_start == kNoTime ? ordered_json(nullptr) : ordered_json(d->event.window_start)},
                            {"stage", d->stage},
                            {"reason", d->reason}};
         const std::string text = line.dump() + "\n";
@@ -435,9 +435,9 @@ void DatasetWriter::process_message(const Envelope& in, Emitter&) {
           break;
         }
         const RecKey key = stream_key_.at(in.header.stream);
-        json c = json::object();
+        ordered_json c = ordered_json::object();
         for (const auto& [k, v] : counters) c[k] = v;
-        append_journal(json{{"type", "end"}, {"session", key.first}, {"stream", key.second}, {"dataset", r.dataset},
+        append_journal(ordered_json{{"type", "end"}, {"session", key.first}, {"stream", key.second}, {"dataset", r.dataset},
                             {"recording", r.recording}, {"counters", c}}
                            .dump() + "\n");
       }
@@ -467,18 +467,18 @@ std::string DatasetWriter::read_line_at(std::uint64_t offset, std::uint64_t leng
 void DatasetWriter::write_index(const std::map<std::string, std::map<std::string, std::string>>& split) {
   // index.json, streamed: the sequences come back from the spill file (or journal) in id order.
   AtomicStream idx((fs::path(dir_) / "index.json").string());
-  json layout = json::object();
+  ordered_json layout = ordered_json::object();
   for (const auto& c : kConditionSlices) layout[c.name] = {c.begin, c.end};
   idx.write(fmt::format("{{\"format\":\"primereach-dataset\",\"version\":1,\"fps\":20,\"frame\":{},"
                         "\"split_seed\":{},\"train_fraction\":{},\"conditions_layout\":{},\n\"sequences\":[\n",
-                        json("metres, Y up; per sequence 'frame' says world or canonical (then 'canonical_transform' maps "
+                        ordered_json("metres, Y up; per sequence 'frame' says world or canonical (then 'canonical_transform' maps "
                              "world p to qrot(q0, p - (ox, floor, oz))); joints/<id>.npy are frames s..e, context/<id>.npy "
                              "frames s-1 and e+1")
                             .dump(),
-                        seed_, json(train_fraction_).dump(), layout.dump()));
+                        seed_, ordered_json(train_fraction_).dump(), layout.dump()));
   for (auto& [ds, d] : stats_) d.duration = d.gap = d.body = d.hand = Running{};
   index_entries_ = 0;
-  auto add_entry = [&](json j) {
+  auto add_entry = [&](ordered_json j) {
     if (live_) j.erase("type");
     const std::string ds = j.at("dataset").get<std::string>(), rec = j.at("recording").get<std::string>();
     for (const std::string& key : {ds, std::string("all")}) {
@@ -501,7 +501,7 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
       bool next(std::string& key, std::string& item) override {
         std::size_t line = 0;
         if (!stream_.next(item, line)) return false;
-        key = json::parse(item).at("id").get<std::string>();
+        key = ordered_json::parse(item).at("id").get<std::string>();
         return true;
       }
      private:
@@ -515,12 +515,12 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
     merge_sorted_runs(std::move(runs), [&](const std::string& id, std::string& item) {
       if (index_entries_ && id == previous) throw std::runtime_error(fmt::format("merge: sequence {} is in two units", id));
       previous = id;
-      add_entry(json::parse(item));
+      add_entry(ordered_json::parse(item));
     });
   } else {
     std::sort(metas_.begin(), metas_.end(), [](const Meta& a, const Meta& b) { return a.id < b.id; });
     if (spill_) std::fflush(spill_);
-    for (const Meta& m : metas_) add_entry(json::parse(read_line_at(m.offset, m.length)));
+    for (const Meta& m : metas_) add_entry(ordered_json::parse(read_line_at(m.offset, m.length)));
   }
   if (index_entries_) idx.write("\n");
   // Recordings by (dataset, recording), whatever order the streams came in (a stable sort keeps
@@ -530,19 +530,19 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
   std::stable_sort(ordered.begin(), ordered.end(), [](const RecordingInfo* a, const RecordingInfo* b) {
     return std::tie(a->dataset, a->recording) < std::tie(b->dataset, b->recording);
   });
-  json recs = json::array();
+  ordered_json recs = ordered_json::array();
   for (const RecordingInfo* rp : ordered) {
     const RecordingInfo& r = *rp;
-    json c = json::object();
+    ordered_json c = ordered_json::object();
     for (const auto& [k, v] : r.counters) c[k] = v;
     recs.push_back({{"dataset", r.dataset}, {"recording", r.recording}, {"source", r.source},
                     {"split", side_of(split, r.dataset, r.recording)}, {"complete", r.ended}, {"counters", c}});
   }
-  json disc = json::object();
+  ordered_json disc = ordered_json::object();
   for (const auto& [k, v] : discarded_) disc[k] = v;
-  json disc_ds = json::object();
+  ordered_json disc_ds = ordered_json::object();
   for (const auto& [ds, m] : discarded_by_dataset_) {
-    json d = json::object();
+    ordered_json d = ordered_json::object();
     for (const auto& [k, v] : m) d[k] = v;
     disc_ds[ds] = d;
   }
@@ -552,7 +552,7 @@ void DatasetWriter::write_index(const std::map<std::string, std::map<std::string
   std::sort(sorted_errors.begin(), sorted_errors.end(), [](const ErrorReport* a, const ErrorReport* b) {
     return std::tie(a->where, a->node, a->message) < std::tie(b->where, b->node, b->message);
   });
-  json errs = json::array();
+  ordered_json errs = ordered_json::array();
   for (const auto* e : sorted_errors) errs.push_back({{"node", e->node}, {"where", e->where}, {"message", e->message}});
   idx.write(fmt::format("],\n\"discarded\":{},\n\"discarded_by_dataset\":{},\n\"recordings\":{},\n\"error_count\":{},"
                         "\n\"errors\":{}\n}}\n",
@@ -570,11 +570,11 @@ void DatasetWriter::write_outputs() {
   write_index(split);
 
   // Table 1: mean ± std per dataset.
-  json stats = json::object();
+  ordered_json stats = ordered_json::object();
   table_ = "| Dataset | #P&R seq. | train/test | Sequence duration (s) | Prime gap (s) | Body movement (m) | Hand movement (m) | no motion | discarded |\n"
            "|---|---|---|---|---|---|---|---|---|\n";
   auto cell = [](const Running& m) { return m.n ? fmt::format("{:.2f} ± {:.2f}", m.mean, m.std()) : std::string("--"); };
-  auto js = [](const Running& m) { return json{{"mean", m.mean}, {"std", m.std()}, {"n", m.n}}; };
+  auto js = [](const Running& m) { return ordered_json{{"mean", m.mean}, {"std", m.std()}, {"n", m.n}}; };
   std::vector<std::string> names;
   for (const auto& [ds, a] : stats_) if (ds != "all") names.push_back(ds);
   for (const auto& [ds, m] : discarded_by_dataset_) if (!stats_.count(ds)) names.push_back(ds);
@@ -596,7 +596,7 @@ void DatasetWriter::write_outputs() {
     table_ += fmt::format("| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} |\n", ds, a.sequences, train, test,
                           cell(a.duration), cell(a.gap), cell(a.body), cell(a.hand), a.no_motion, nd);
   }
-  json stats_doc = {{"definition", "mean ± population std over sequences (curation.md §9); duration = (e − s)/20 s, "
+  ordered_json stats_doc = {{"definition", "mean ± population std over sequences (curation.md §9); duration = (e − s)/20 s, "
                                    "prime gap = t_e − t_p, movements = max displacement from the first frame"},
                     {"datasets", stats}};
   write_file_atomic((fs::path(dir_) / "stats.json").string(), stats_doc.dump(1) + "\n");
@@ -615,14 +615,14 @@ void DatasetWriter::write_outputs() {
     write_npy_f32((fs::path(dir_) / "Mean.npy").string(), {mf.size()}, mf.data());
     write_npy_f32((fs::path(dir_) / "Std.npy").string(), {sf.size()}, sf.data());
     write_file_atomic((fs::path(dir_) / "mean_std.json").string(),
-                      json{{"split", train.rows() > 0 ? "train" : "all"}, {"rows", used.rows()},
+                      ordered_json{{"split", train.rows() > 0 ? "train" : "all"}, {"rows", used.rows()},
                            {"std", "population std per dimension, then averaged within each of the 7 slices (HumanML3D)"}}
                               .dump(1) + "\n");
   }
 
   // The exact per-recording feature statistics, for a later merge of shards (merge_unit).
   if (save_feature_stats_) {
-    json fsj = json::object();
+    ordered_json fsj = ordered_json::object();
     for (const auto& [key, st] : feature_stats_) fsj[key] = {{"rows", st.rows()}, {"mean", st.mean()}, {"m2", st.m2()}};
     write_file_atomic((fs::path(dir_) / "feature_stats.json").string(), fsj.dump() + "\n");
   }
@@ -633,7 +633,7 @@ void DatasetWriter::write_outputs() {
     csv.write(kDiscardedHeader);
     std::vector<std::string> rows;
     for (const auto& [offset, length] : discard_lines_) {
-      const json d = json::parse(read_line_at(offset, length));
+      const ordered_json d = ordered_json::parse(read_line_at(offset, length));
       const TimeNs ws = d.at("window_start_ns").is_null() ? kNoTime : d.at("window_start_ns").get<TimeNs>();
       auto str = [&](const char* k) { return d.at(k).get<std::string>(); };
       rows.push_back(discard_row(str("dataset"), str("recording"), str("key"), str("action"),
@@ -714,10 +714,10 @@ void DatasetWriter::merge_unit(const std::string& unit) {
   const std::string index_path = (fs::path(unit) / "index.json").string();
   std::ifstream in(index_path);
   if (!in) throw std::runtime_error(index_path + ": cannot read");
-  const json index = json::parse(in);  // one recording's: the unit's size, not the dataset's
+  const ordered_json index = ordered_json::parse(in);  // one recording's: the unit's size, not the dataset's
   MergedUnit merged{index_path, (fs::path(unit) / "discarded.csv").string(), {}, {}};
   // Sequences: their files as they are (byte copies); the entries are read again at finish.
-  for (const json& j : index.at("sequences")) {
+  for (const ordered_json& j : index.at("sequences")) {
     const std::string id = j.at("id").get<std::string>();
     if (merged.first_id.empty() || id < merged.first_id) merged.first_id = id;
     for (const char* kind : kSubfolders) {
@@ -754,7 +754,7 @@ void DatasetWriter::merge_unit(const std::string& unit) {
   const std::string fs_path = (fs::path(unit) / "feature_stats.json").string();
   if (fs::exists(fs_path)) {
     std::ifstream f(fs_path);
-    const json states = json::parse(f);  // kept: items() of a temporary would dangle
+    const ordered_json states = ordered_json::parse(f);  // kept: items() of a temporary would dangle
     for (const auto& [key, st] : states.items())
       feature_stats_[key].merge(motion::FeatureStats::from_state(st.at("rows").get<std::size_t>(),
                                                                  st.at("mean").get<std::vector<double>>(),
@@ -822,7 +822,7 @@ void DatasetWriter::replay_journal() {
 }
 
 void DatasetWriter::replay_line(const std::string& line, std::uint64_t offset) {
-  const json j = json::parse(line);
+  const ordered_json j = ordered_json::parse(line);
   if (!j.is_object()) throw std::runtime_error("not a JSON object");
   const std::string kind = j.at("type").get<std::string>();
   // Every field is read (and may throw) before any state changes, so a bad line leaves no trace.
@@ -953,7 +953,7 @@ void DatasetWriter::live_stream_info(StreamId stream, const StreamInfo& s) {
     const auto old = by_name_.find({r.dataset, r.recording});
     if (old != by_name_.end() && old->second == own) by_name_.erase(old);
   }
-  append_journal(json{{"type", "recording"}, {"session", own.first}, {"stream", own.second}, {"dataset", s.dataset},
+  append_journal(ordered_json{{"type", "recording"}, {"session", own.first}, {"stream", own.second}, {"dataset", s.dataset},
                       {"recording", s.recording}, {"source", s.source}}
                      .dump() + "\n");
   r.dataset = s.dataset;

@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake pkg-config
+  build-essential cmake pkg-config ninja-build
   libtbb-dev                       # oneTBB flow graph
   libzmq3-dev cppzmq-dev           # ZeroMQ + C++ binding
   libeigen3-dev                    # geometry

@@ -17,7 +17,7 @@
 #include "nodes/motion/bvh_export.hpp"
 
 namespace fs = std::filesystem;
-using json = nlohmann::ordered_json;
+using ordered_json = nlohmann::ordered_json;  // keys keep their order: stable files
 
 namespace pr::sim {
 namespace {
@@ -1069,7 +1069,7 @@ Pose Scene::cpf(double t) const {
 
 // ---------------------------------------------------------------------------- writing
 
-void write_json(const fs::path& p, const json& j) {
+void write_json(const fs::path& p, const ordered_json& j) {
   std::ofstream out(p);
   out << j.dump(2) << "\n";
   if (!out) throw std::runtime_error(fmt::format("{}: write failed", p.string()));
@@ -1417,7 +1417,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
 
   // Static tables, object boxes and instances. hot3d: the object library (names), no boxes.
   if (!adt) {
-    json inst = json::object();
+    ordered_json inst = ordered_json::object();
     for (std::size_t i = 0; i < scene.objects().size(); ++i) {
       const auto& o = scene.objects()[i];
       inst[std::to_string(o.uid)] = {{"instance_bop_id", std::to_string(i + 1)}, {"instance_id", std::to_string(o.uid)},
@@ -1434,7 +1434,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
     File box(dir / "3d_bounding_box.csv");
     put(box, "object_uid,timestamp[ns],p_local_obj_xmin[m],p_local_obj_xmax[m],p_local_obj_ymin[m],p_local_obj_ymax[m],"
              "p_local_obj_zmin[m],p_local_obj_zmax[m]\n");
-    json inst = json::object();
+    ordered_json inst = ordered_json::object();
     for (const auto& o : scene.objects()) {
       put(box, "{},-1,{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", o.uid, o.lo.x(), o.hi.x(), o.lo.y(), o.hi.y(), o.lo.z(),
           o.hi.z());
@@ -1454,7 +1454,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
                                        {"num_skeletons", 1}, {"gt_time_domain", "DEVICE_CAPTURE"},
                                        {"dataset_name", "primereach_generated"}, {"dataset_version", "1.0"}});
   }
-  json evs = json::array();
+  ordered_json evs = ordered_json::array();
   for (const auto& e0 : events) {
     TruthEvent e = e0;
     if (!adt) e.target = zup(e0.target);  // the recording's Z-up world
@@ -1467,7 +1467,7 @@ ScenarioSummary write_scenario(const ScenarioOptions& opt) {
                    {"target_min", {e.target.min.x(), e.target.min.y(), e.target.min.z()}},
                    {"target_max", {e.target.max.x(), e.target.max.y(), e.target.max.z()}}});
   }
-  json truth = {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
+  ordered_json truth = {{"generator", "primereach scenario"}, {"seed", opt.seed}, {"duration_s", opt.duration_s},
                 {"objects", opt.objects}, {"traj_hz", opt.traj_hz}, {"gaze_hz", opt.gaze_hz}, {"body_hz", opt.body_hz},
                 {"window_s", opt.window_s}, {"near_miss_m", opt.near_miss_m},
                 {"hover_fraction", opt.hover_fraction}, {"regrasp_fraction", opt.regrasp_fraction},

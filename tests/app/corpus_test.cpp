@@ -11,7 +11,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace corpus_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -96,5 +96,5 @@ TEST(Corpus, ATargetItCannotReachIsAnErrorThatSaysSo) {
   EXPECT_EQ(test::run_binary("corpus --out " + d + " --sequences 0" + kSmall, d + "-0.log"), 64);
 }
 
-}  // namespace
+}  // namespace corpus_test
 }  // namespace pr

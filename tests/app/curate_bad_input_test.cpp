@@ -12,7 +12,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace curate_bad_input_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 
@@ -109,5 +109,5 @@ TEST(CurateBadInput, AWriteThatFailsNamesTheFileExits70AndLeavesNoHalfWrittenDat
     EXPECT_EQ(e.path().filename().string().find("dataset.partial"), std::string::npos) << e.path();
 }
 
-}  // namespace
+}  // namespace curate_bad_input_test
 }  // namespace pr

@@ -18,7 +18,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr::eval {
-namespace {
+namespace evaluation_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr double kDeg = M_PI / 180;
 
@@ -372,5 +372,5 @@ TEST(EvaluateCommand, RefusesWhatItCannotEvaluate) {
   EXPECT_EQ(m["dataset"]["evaluated"], 1u);
 }
 
-}  // namespace
+}  // namespace evaluation_test
 }  // namespace pr::eval

@@ -6,7 +6,7 @@
 #include <cmath>
 
 namespace pr::eval {
-namespace {
+namespace motion_metrics_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr double kDeg = M_PI / 180;
 
@@ -238,5 +238,5 @@ TEST(FootSkating, GmdRatioOverValidTransitions) {
   EXPECT_FALSE(foot_skating(Motion(1, upright()), p).has_value());
 }
 
-}  // namespace
+}  // namespace motion_metrics_test
 }  // namespace pr::eval

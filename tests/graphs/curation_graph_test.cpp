@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace curation_graph_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::string curation_line(const std::string& rec, const std::string& out) {
   return fmt::format("adt_reader path={} ! gaze_projector ! in_hand_detector ! prime_detector ! sequence_cutter ! "
@@ -340,11 +340,11 @@ TEST(CurationGraph, ConfigurationErrorsNameTheElement) {
   }
 }
 
-}  // namespace
+}  // namespace curation_graph_test
 }  // namespace pr
 
 namespace pr {
-namespace {
+namespace curation_graph_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 // A user node registered from C++ runs in a graph line like a built-in one.
 class CountRays : public Node {
@@ -367,5 +367,5 @@ TEST(CurationGraph, UserNodesJoinTheRegistry) {
   EXPECT_EQ(CountRays::rays.load(), truth_gaze);
 }
 
-}  // namespace
+}  // namespace curation_graph_test
 }  // namespace pr

@@ -22,7 +22,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace curve_link_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using test::Proc;
 using KV = std::map<std::string, std::string>;
@@ -151,5 +151,5 @@ TEST(CurveLink, APlainLinkThatCanLeaveTheMachineNeedsInsecure) {
             std::string::npos);
 }
 
-}  // namespace
+}  // namespace curve_link_test
 }  // namespace pr

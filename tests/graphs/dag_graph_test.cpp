@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace dag_graph_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 NodeSpec node(const std::string& type, std::map<std::string, std::string> params = {}, const std::string& name = {}) {
   NodeSpec n;
@@ -278,5 +278,5 @@ TEST(DagGraph, TheCustomGraphExampleBuildsItsGraphInCodeWithAUserNode) {
 }
 #endif
 
-}  // namespace
+}  // namespace dag_graph_test
 }  // namespace pr

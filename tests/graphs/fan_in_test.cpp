@@ -29,7 +29,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace fan_in_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using Clock = std::chrono::steady_clock;
 using test::Proc;
@@ -232,5 +232,5 @@ TEST(FanIn, AnEarlierDatasetIsLeftUntouchedWhenASenderDies) {
     EXPECT_EQ(e.path().filename().string().rfind("ds.partial", 0), std::string::npos) << e.path();
 }
 
-}  // namespace
+}  // namespace fan_in_test
 }  // namespace pr

@@ -17,7 +17,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace graph_builder_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using test::contains;
 
@@ -307,5 +307,5 @@ TEST(GraphBuilder, RunsTheGraph) {
   EXPECT_TRUE(contains(msg, "element 1: gaze_projector: no input")) << msg;
 }
 
-}  // namespace
+}  // namespace graph_builder_test
 }  // namespace pr

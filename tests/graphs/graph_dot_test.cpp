@@ -17,7 +17,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace graph_dot_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 /// Runs the primereach binary; its exit code, stdout in `out`, stderr in `err`.
 int run_cli(const std::string& args, std::string* out = nullptr, std::string* err = nullptr) {
@@ -239,5 +239,5 @@ TEST(GraphDot, PrintGraphFlags) {
   EXPECT_TRUE(test::contains(out, " listen=tcp://127.0.0.1:1 ")) << out;
 }
 
-}  // namespace
+}  // namespace graph_dot_test
 }  // namespace pr

@@ -15,7 +15,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace graph_spec_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using KV = std::map<std::string, std::string>;
 
@@ -544,5 +544,5 @@ TEST(GraphLanguage, BareWordStartsANewChain) {
   EXPECT_TRUE(contains(msg, "line 1, column 31: event_log: expected key=value")) << msg;
 }
 
-}  // namespace
+}  // namespace graph_spec_test
 }  // namespace pr

@@ -28,7 +28,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace live_graph_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 /// A primereach process in the background (exec'd through sh, so its pid is primereach's).
 struct Process {
@@ -521,5 +521,5 @@ TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
   EXPECT_LE(peak_kb[24], peak_kb[2] * 1.10);
 }
 
-}  // namespace
+}  // namespace live_graph_test
 }  // namespace pr

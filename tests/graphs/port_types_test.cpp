@@ -14,7 +14,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace port_types_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using enum MsgType;
 
@@ -263,5 +263,5 @@ TEST(PortTypes, ReplacedKindsAreGone) {
   EXPECT_TRUE((r.out[1] - KindSet{kError}).empty());
 }
 
-}  // namespace
+}  // namespace port_types_test
 }  // namespace pr

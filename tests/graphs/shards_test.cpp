@@ -18,7 +18,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace shards_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 const std::vector<std::string>& recordings() {
   static const std::vector<std::string> recs = [] {
@@ -144,5 +144,5 @@ TEST(Shards, MergeRefusesMissingDuplicatedOrMismatchedShardsAndWritesNothing) {
   EXPECT_EQ(s.merge({1, 0}, out), 0) << test::read_text(s.dir + "/merge.log");
 }
 
-}  // namespace
+}  // namespace shards_test
 }  // namespace pr

@@ -21,7 +21,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace slurm_cluster_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 const std::string kScript = std::string(PR_TESTDATA_DIR) + "/../../scripts/slurm-cluster.sh";
 
@@ -217,5 +217,5 @@ TEST_F(SlurmCluster, KilledTaskIsCancelledFailsAfterokAndRequeueRunsItAgain) {
   EXPECT_TRUE(fs::exists(dir + "/after2"));
 }
 
-}  // namespace
+}  // namespace slurm_cluster_test
 }  // namespace pr

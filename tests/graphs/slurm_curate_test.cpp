@@ -22,7 +22,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace slurm_curate_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 const std::string kScript = std::string(PR_TESTDATA_DIR) + "/../../scripts/slurm-cluster.sh";
 
@@ -166,5 +166,5 @@ TEST(SlurmCurate, AKilledTaskIsResubmittedAndRedoesOnlyItsUnfinishedRecordings) 
   test::expect_same_folder(one, dir + "/ds");
 }
 
-}  // namespace
+}  // namespace slurm_curate_test
 }  // namespace pr

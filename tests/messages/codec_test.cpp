@@ -20,7 +20,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace codec_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 
@@ -1117,5 +1117,5 @@ TEST(CodecForward, MissingOptionalFieldsTakeDefaults) {
   EXPECT_EQ(p.delta_m, 0.0);
 }
 
-}  // namespace
+}  // namespace codec_test
 }  // namespace pr

@@ -16,7 +16,7 @@
 #include "util/test_util.hpp"
 
 namespace pr::model {
-namespace {
+namespace diffusion_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 
@@ -790,5 +790,5 @@ TEST(Dno, LowersTheGoalLossOnAFixedModel) {
   EXPECT_TRUE(s.model->parameters()[0].requires_grad());  // the model is unfrozen afterwards
 }
 
-}  // namespace
+}  // namespace diffusion_test
 }  // namespace pr::model

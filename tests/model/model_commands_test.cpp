@@ -12,7 +12,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace model_commands_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -251,5 +251,5 @@ TEST(ModelCommands, BenchModelRunsOnlyThePartsAskedFor) {
   EXPECT_TRUE(test::contains(test::read_text(d + "/d.log"), "PRIMEREACH_GEMM must be onednn, blas or torch, not 'bogus'"));
 }
 
-}  // namespace
+}  // namespace model_commands_test
 }  // namespace pr

@@ -9,7 +9,7 @@
 #include "util/test_util.hpp"
 
 namespace pr::model {
-namespace {
+namespace motion_torch_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using motion::Features;
 using motion::Frames;
@@ -119,5 +119,5 @@ TEST(MotionTorch, RejectsWrongShapes) {
   EXPECT_THROW(joints_to_features(torch::zeros({1, 1, 22, 3})), c10::Error);
 }
 
-}  // namespace
+}  // namespace motion_torch_test
 }  // namespace pr::model

@@ -13,10 +13,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
-
-#define NEED_DATA() \
-  if (!test::has_data()) GTEST_SKIP() << "no data at " << test::data_dir()
+namespace aria_readers_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 Params path_params(const std::string& p) {
   Params params;
@@ -37,7 +34,7 @@ const std::map<std::string, std::int64_t>& counters(const std::vector<Envelope>&
 }
 
 TEST(AdtReader, ReadsTheSampleAndProjectsEveryGazeSample) {
-  NEED_DATA();
+  PR_NEED_DATA();
   auto recs = open_adt(path_params(test::data_dir() + "/aria/adt_test"));
   ASSERT_EQ(recs.size(), 1u);
   EXPECT_EQ(recs[0].info.dataset, "adt");
@@ -60,7 +57,7 @@ TEST(AdtReader, ReadsTheSampleAndProjectsEveryGazeSample) {
 }
 
 TEST(AdtReader, ObjectsBoxesAndWFirstQuaternions) {
-  NEED_DATA();
+  PR_NEED_DATA();
   auto recs = open_adt(path_params(test::data_dir() + "/aria/adt_test"));
   auto in = test::read_all(recs[0]);
   auto catalogue = test::payloads<ObjectInfoBatch>(in);
@@ -69,7 +66,9 @@ TEST(AdtReader, ObjectsBoxesAndWFirstQuaternions) {
   for (const auto& o : catalogue[0]->objects) {
     dynamic += o.is_dynamic;
     boxed += o.has_box;
-    if (o.has_box) EXPECT_TRUE((o.box_max - o.box_min).minCoeff() >= 0);
+    if (o.has_box) {
+      EXPECT_TRUE((o.box_max - o.box_min).minCoeff() >= 0);
+    }
   }
   EXPECT_EQ(dynamic, 45);
   EXPECT_GT(boxed, 300);
@@ -82,7 +81,7 @@ TEST(AdtReader, ObjectsBoxesAndWFirstQuaternions) {
 }
 
 TEST(AdtReader, BodyMapsToTwentyTwoPlausibleJoints) {
-  NEED_DATA();
+  PR_NEED_DATA();
   auto recs = open_adt(path_params(test::data_dir() + "/aria/adt_test"));
   auto body = test::samples<BodyBatch>(test::read_all(recs[0]));
   ASSERT_FALSE(body.empty());
@@ -96,7 +95,7 @@ TEST(AdtReader, BodyMapsToTwentyTwoPlausibleJoints) {
 }
 
 TEST(MpsReader, GazeBeforeTheTrajectoryIsDroppedAndCounted) {
-  NEED_DATA();
+  PR_NEED_DATA();
   auto recs = open_mps(path_params(test::data_dir() + "/aria/mps_sample"));
   ASSERT_EQ(recs.size(), 1u);
   EXPECT_EQ(recs[0].info.world_up, 'z');
@@ -118,7 +117,7 @@ TEST(MpsReader, GazeBeforeTheTrajectoryIsDroppedAndCounted) {
 }
 
 TEST(MpsReader, VergenceAndGen2Schemas) {
-  NEED_DATA();
+  PR_NEED_DATA();
   std::string schema;
   auto v = open_eye_gaze(test::data_dir() + "/aria/mps_sample/eye_gaze_vergence/generalized_gaze.csv", &schema);
   EXPECT_EQ(schema, "vergence");
@@ -138,7 +137,7 @@ TEST(MpsReader, VergenceAndGen2Schemas) {
 }
 
 TEST(MpsReader, AnotherGazeFileByOption) {
-  NEED_DATA();
+  PR_NEED_DATA();
   Params p = path_params(test::data_dir() + "/aria/mps_sample");
   p.set("gaze", "eye_gaze_vergence/generalized_gaze.csv");
   auto recs = open_mps(p);
@@ -148,7 +147,7 @@ TEST(MpsReader, AnotherGazeFileByOption) {
 }
 
 TEST(Hot3dReader, AlignsTheGroundTruthClockAndProjects) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const std::string dir = test::data_dir() + "/hot3d/P0003_c701bd11";
   double residual = 1;
   const TimeNs offset = estimate_timecode_offset(dir + "/headset_trajectory.csv", dir + "/mps/slam/closed_loop_trajectory.csv",
@@ -211,7 +210,7 @@ TEST(AriaCsv, BadRowsAreReportedWithFileAndLineAndSkipped) {
 }
 
 TEST(AdtReader, TruncatedSkeletonKeepsWhatWasRead) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const std::string dir = test::temp_dir("adt_truncated");
   for (const auto& f : std::filesystem::directory_iterator(test::data_dir() + "/aria/adt_test"))
     if (f.is_regular_file()) std::filesystem::copy(f.path(), dir + "/" + f.path().filename().string());
@@ -232,7 +231,7 @@ TEST(AdtReader, TruncatedSkeletonKeepsWhatWasRead) {
 // early, and the stream then handed out the same empty element forever. Now the frames before the
 // damage are kept, the error names the file and line, and the reader ends.
 TEST(AdtReader, AStrayBraceInTheSkeletonEndsItWithANamedError) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const std::string dir = test::temp_dir("adt_stray_brace");
   for (const auto& f : std::filesystem::directory_iterator(test::data_dir() + "/aria/adt_test"))
     if (f.is_regular_file()) std::filesystem::copy(f.path(), dir + "/" + f.path().filename().string());
@@ -255,5 +254,5 @@ TEST(AdtReader, AStrayBraceInTheSkeletonEndsItWithANamedError) {
   EXPECT_TRUE(named);
 }
 
-}  // namespace
+}  // namespace aria_readers_test
 }  // namespace pr

@@ -11,7 +11,7 @@
 #include "util/test_util.hpp"
 
 namespace pr::motion {
-namespace {
+namespace bvh_export_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::vector<BodySample> read_back(const std::string& path) {
   Params p;
@@ -111,5 +111,5 @@ TEST(MotionCommands, BandaiSummaryFindsPlausibleBodies) {
   EXPECT_NE(log.find("174 files, 174 with left joints on the left"), std::string::npos) << log.substr(log.size() - 300);
 }
 
-}  // namespace
+}  // namespace bvh_export_test
 }  // namespace pr::motion

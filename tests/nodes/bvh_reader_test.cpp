@@ -16,7 +16,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace bvh_reader_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using test::data_dir;
 using test::has_data;
@@ -661,5 +661,5 @@ TEST(BvhRealData, GazeProxyIsLevelAndFacesForward) {
   EXPECT_GT(cmu.f_level(), 0.75);
 }
 
-}  // namespace
+}  // namespace bvh_reader_test
 }  // namespace pr

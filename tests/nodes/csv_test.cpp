@@ -14,7 +14,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace csv_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr std::size_t kBuf = 1 << 20;  // CsvReader's internal buffer size
 
@@ -485,5 +485,5 @@ TEST(Csv, ALineOverSixteenMebibytesIsNamedAndSkipped) {
   }
 }
 
-}  // namespace
+}  // namespace csv_test
 }  // namespace pr

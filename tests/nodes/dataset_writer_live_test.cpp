@@ -21,7 +21,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace dataset_writer_live_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 struct Null : Emitter {
   void emit(Envelope) override {}
@@ -450,5 +450,5 @@ TEST(DatasetWriterLive, MemoryDoesNotHoldFeatures) {
   EXPECT_LT(rss_kb() - before, 16 * 1024) << "KiB";
 }
 
-}  // namespace
+}  // namespace dataset_writer_live_test
 }  // namespace pr

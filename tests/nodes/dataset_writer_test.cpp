@@ -12,7 +12,7 @@
 namespace fs = std::filesystem;
 
 namespace pr {
-namespace {
+namespace dataset_writer_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 Sequence seq(const std::string& rec, int k, int frames) {
   Sequence s;
@@ -150,5 +150,5 @@ TEST(DatasetWriter, TableOneQuantities) {
   EXPECT_NEAR(st.hand_movement_m, 0.6, 1e-12);
 }
 
-}  // namespace
+}  // namespace dataset_writer_test
 }  // namespace pr

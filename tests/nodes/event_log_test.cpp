@@ -13,7 +13,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace event_log_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::vector<nlohmann::json> lines_of(const std::string& path) {
   std::vector<nlohmann::json> out;
@@ -71,5 +71,5 @@ TEST(EventLog, InstancesOfOneRunShareTheirFile) {
   EXPECT_EQ(events(a + "," + b, dir + "/both.jsonl").size(), both.size());
 }
 
-}  // namespace
+}  // namespace event_log_test
 }  // namespace pr

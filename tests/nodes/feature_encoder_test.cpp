@@ -12,7 +12,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace feature_encoder_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 // A sequence of frames s−1 .. e+1 taken from the clip, placed somewhere in a world.
 Sequence sequence_from(const motion::Frames& clip, double yaw, const Vec3& shift, bool box) {
@@ -32,11 +32,8 @@ Sequence sequence_from(const motion::Frames& clip, double yaw, const Vec3& shift
   return s;
 }
 
-#define NEED_DATA() \
-  if (!test::has_data()) GTEST_SKIP()
-
 TEST(FeatureEncoder, FeaturesRecoverTheStoredCanonicalJoints) {
-  NEED_DATA();
+  PR_NEED_DATA();
   Sequence s = sequence_from(test::humanml3d_clip(), 0.8, Vec3(3, 0.2, -5), false);
   const Sequence world = s;
   FeatureEncoder().encode(s);
@@ -63,7 +60,7 @@ TEST(FeatureEncoder, FeaturesRecoverTheStoredCanonicalJoints) {
 }
 
 TEST(FeatureEncoder, ConditionsFollowTheLayout) {
-  NEED_DATA();
+  PR_NEED_DATA();
   Sequence s = sequence_from(test::humanml3d_clip(), -0.3, Vec3(1, 0, 1), false);
   FeatureEncoder().encode(s);
   ASSERT_EQ(s.conditions.size(), 201u);
@@ -77,7 +74,7 @@ TEST(FeatureEncoder, ConditionsFollowTheLayout) {
 }
 
 TEST(FeatureEncoder, InvariantToWhereAndWhichWayTheRecordingWas) {
-  NEED_DATA();
+  PR_NEED_DATA();
   Sequence a = sequence_from(test::humanml3d_clip(), 0.0, Vec3::Zero(), true), b = sequence_from(test::humanml3d_clip(), 2.5, Vec3(-7, 1.5, 4), true);
   FeatureEncoder enc;
   enc.encode(a);
@@ -105,7 +102,7 @@ TEST(FeatureEncoder, PassesOtherMessagesAndMotionlessSequences) {
 }
 
 TEST(FeatureEncoder, WriterStoresFeaturesConditionsAndStats) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const std::string out = test::temp_dir("encoder_writer") + "/ds";
   Params p;
   p.set("out", out);
@@ -141,5 +138,5 @@ TEST(FeatureEncoder, WriterStoresFeaturesConditionsAndStats) {
   EXPECT_NEAR(j.data[0], 0.0, 1e-6);  // pelvis x of frame s
 }
 
-}  // namespace
+}  // namespace feature_encoder_test
 }  // namespace pr

@@ -7,7 +7,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace gaze_csv_writer_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 TEST(GazeCsvWriter, WritesTheDocumentedColumnsAndPassesEverythingOn) {
   const std::string dir = test::temp_dir("gaze_csv");
@@ -28,5 +28,5 @@ TEST(GazeCsvWriter, WritesTheDocumentedColumnsAndPassesEverythingOn) {
   for (const auto& e : std::filesystem::directory_iterator(dir)) EXPECT_EQ(e.path().filename(), "rec.csv");
 }
 
-}  // namespace
+}  // namespace gaze_csv_writer_test
 }  // namespace pr

@@ -8,7 +8,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace gaze_projector_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr TimeNs kMs = 1'000'000;
 
@@ -159,8 +159,10 @@ TEST(GazeProjector, KeepsStreamsApart) {
   for (StreamId s : {1, 2}) in.push_back(test::env(EndOfStream{"r", false, {}}, s));
   auto out = run(in);
   for (const auto& e : out)
-    if (const auto* b = e.get<GazeRayBatch>()) EXPECT_DOUBLE_EQ(b->samples[0].origin.x(), static_cast<double>(e.header.stream));
+    if (const auto* b = e.get<GazeRayBatch>()) {
+      EXPECT_DOUBLE_EQ(b->samples[0].origin.x(), static_cast<double>(e.header.stream));
+    }
 }
 
-}  // namespace
+}  // namespace gaze_projector_test
 }  // namespace pr

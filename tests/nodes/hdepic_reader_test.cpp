@@ -12,7 +12,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace hdepic_reader_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using test::read_all;
 using test::write_text;
@@ -473,5 +473,5 @@ TEST(HdepicReader, BadMaskEntryLeavesNoLocation) {
   EXPECT_TRUE(any_error_mentions(errors_of(envs), "mask_info.json", "m1"));
 }
 
-}  // namespace
+}  // namespace hdepic_reader_test
 }  // namespace pr

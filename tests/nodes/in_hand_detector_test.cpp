@@ -10,7 +10,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace in_hand_detector_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr double kHz = 30;
 TimeNs frame_t(int k) { return static_cast<TimeNs>(k * 1e9 / kHz); }
@@ -189,9 +189,13 @@ TEST(InHandDetector, AStopInTheAirBeforeTheSetDownIsNotAPut) {
     s.hover_hold = hold;
     const Result r = detect(make(s));
     expect_one_carry(r.events, s);
-    if (r.events.size() == 2) EXPECT_EQ(r.events[1].window_start, r.events[0].t_event);
+    if (r.events.size() == 2) {
+      EXPECT_EQ(r.events[1].window_start, r.events[0].t_event);
+    }
     // Held still for a moment, the object is seen to stop in the air — and it is not a put.
-    if (hold >= 2) EXPECT_EQ(r.counters.at("in_hand_detector.stops_not_puts"), 1);
+    if (hold >= 2) {
+      EXPECT_EQ(r.counters.at("in_hand_detector.stops_not_puts"), 1);
+    }
   }
 }
 
@@ -280,5 +284,5 @@ TEST(InHandDetector, HandsArrivingLateStillDecide) {
   EXPECT_EQ(events_of(in).size(), 2u);
 }
 
-}  // namespace
+}  // namespace in_hand_detector_test
 }  // namespace pr

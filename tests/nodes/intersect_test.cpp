@@ -8,7 +8,7 @@
 #include <limits>
 
 namespace pr {
-namespace {
+namespace intersect_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -300,5 +300,5 @@ TEST(Intersect, NoNanInDegenerateGeometry) {
   EXPECT_TRUE(r.near_miss);
 }
 
-}  // namespace
+}  // namespace intersect_test
 }  // namespace pr

@@ -15,7 +15,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace json_stream_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::string json_file(const std::string& name, const std::string& text) {
   static const std::string dir = test::temp_dir("json_stream");  // temp_dir() empties the folder: once only
@@ -626,5 +626,5 @@ TEST(JsonArrayStream, AnElementTooDeepOrTooLargeIsNamedAndEndsTheStream) {
   }
 }
 
-}  // namespace
+}  // namespace json_stream_test
 }  // namespace pr

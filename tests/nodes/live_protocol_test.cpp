@@ -9,7 +9,7 @@
 #include "nodes/live/protocol.hpp"
 
 namespace pr::live {
-namespace {
+namespace live_protocol_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using Packer = msgpack::packer<msgpack::sbuffer>;
 
@@ -243,5 +243,5 @@ TEST(LiveProtocol, StreamIds) {
   EXPECT_FALSE(valid_stream_id(std::string(129, 'x')));
 }
 
-}  // namespace
+}  // namespace live_protocol_test
 }  // namespace pr::live

@@ -14,7 +14,7 @@
 #include "nodes/live_source.hpp"
 
 namespace pr {
-namespace {
+namespace live_source_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::string endpoint(const std::string& name) {
   return "ipc:///tmp/pr-live-test-" + std::to_string(::getpid()) + "-" + name;
@@ -298,5 +298,5 @@ TEST(LiveSource, StreamsBeyondMaxStreamsAreRefusedAndCounted) {
   EXPECT_EQ(totals.at("(unidentified)").malformed.at("too_many_streams"), 2);
 }
 
-}  // namespace
+}  // namespace live_source_test
 }  // namespace pr

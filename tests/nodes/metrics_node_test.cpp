@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace metrics_node_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr double kDeg = M_PI / 180;
 
@@ -194,5 +194,5 @@ TEST(MetricsNode, InTheCurationGraphMatchesTheEvaluateCommand) {
   }
 }
 
-}  // namespace
+}  // namespace metrics_node_test
 }  // namespace pr

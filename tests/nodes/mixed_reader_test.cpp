@@ -9,7 +9,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace mixed_reader_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 TEST(MixedReader, SplitsAKnownFormatPrefixOnly) {
   EXPECT_EQ(split_format_prefix("hot3d:/data/P0003"), std::make_pair(std::string("hot3d"), std::string("/data/P0003")));
@@ -79,5 +79,5 @@ TEST(MixedCurationGraph, SeveralFormatsGiveMixedReaderAndBothDetectors) {
   EXPECT_EQ(graph_of("curate adt:A mps:M --gaze eye_gaze/x.csv"), "");  // --gaze names one format's file
 }
 
-}  // namespace
+}  // namespace mixed_reader_test
 }  // namespace pr

@@ -13,10 +13,7 @@
 #include "util/test_util.hpp"
 
 namespace pr::motion {
-namespace {
-
-#define NEED_DATA() \
-  if (!test::has_data()) GTEST_SKIP() << "no data at " << test::data_dir()
+namespace motion_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 // The rest pose R of §5 (identity local rotations on the target offsets, floor-shifted).
 BodyPose rest_pose() {
@@ -138,7 +135,7 @@ TEST(Motion, QuaternionConventions) {
 }
 
 TEST(Motion, GReproducesHumanMl3dJoints) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const auto vecs = read_npy(test::data_dir() + "/humanml3d/new_joint_vecs/012314.npy");
   ASSERT_EQ(vecs.shape, (std::vector<std::size_t>{170, 263}));
   const Frames g = features_to_joints(features_from_npy(vecs));
@@ -147,7 +144,7 @@ TEST(Motion, GReproducesHumanMl3dJoints) {
 }
 
 TEST(Motion, InverseReproducesHumanMl3dFeatures) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const auto vecs = read_npy(test::data_dir() + "/humanml3d/new_joint_vecs/012314.npy");
   const Frames joints = test::humanml3d_clip();
   const Features ref = features_from_npy(vecs);
@@ -178,7 +175,7 @@ TEST(Motion, InverseReproducesHumanMl3dFeatures) {
 
 // Rotating the input about the vertical and translating it changes nothing (canonicalisation).
 TEST(Motion, FeaturesAreInvariantToYawAndTranslation) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const Frames joints = test::humanml3d_clip();
   const Features a = joints_to_features(joints);
   const Eigen::Matrix3d rot = Eigen::AngleAxisd(1.234, Vec3::UnitY()).toRotationMatrix();
@@ -190,7 +187,7 @@ TEST(Motion, FeaturesAreInvariantToYawAndTranslation) {
 }
 
 TEST(Motion, RoundTripOnBandaiAndCmuClips) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const std::string root = test::data_dir() + "/mocap";
   std::vector<std::string> files = {root + "/cmu/131_01.bvh", root + "/cmu/131_02.bvh", root + "/cmu/131_03.bvh"};
   for (const auto& e : std::filesystem::directory_iterator(root + "/bandai/dataset-1/data"))
@@ -258,7 +255,7 @@ TEST(Motion, RoundTripThroughAFullTurn) {
 }
 
 TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
-  NEED_DATA();
+  PR_NEED_DATA();
   Frames joints = test::humanml3d_clip();
   const Eigen::Matrix3d rot = Eigen::AngleAxisd(-2.0, Vec3::UnitY()).toRotationMatrix();
   for (auto& f : joints)
@@ -280,7 +277,7 @@ TEST(Motion, CanonicalFrameFacesPlusZFromTheOrigin) {
 }
 
 TEST(Motion, RetargetingUsesTheTargetBoneLengths) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const Frames joints = test::humanml3d_clip();
   const Frames r = retarget_to_target_skeleton(joints);
   for (int j = 1; j < kJoints; ++j)
@@ -299,7 +296,7 @@ TEST(Motion, RetargetingUsesTheTargetBoneLengths) {
 }
 
 TEST(Motion, FacingFlagChangesOnlyTheRotationFeatures) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const Frames joints = test::humanml3d_clip();
   FeatureOptions fixed;
   fixed.fix_facing_bug = true;
@@ -341,7 +338,7 @@ TEST(Motion, StatsGroupTheStdPerSlice) {
 }
 
 TEST(Motion, HumanMl3dMeanAndStdHaveTheDocumentedGroups) {
-  NEED_DATA();
+  PR_NEED_DATA();
   const auto s = read_npy(test::data_dir() + "/humanml3d/Std.npy");
   ASSERT_EQ(s.shape, (std::vector<std::size_t>{263}));
   for (const auto& sl : kSlices)
@@ -357,5 +354,5 @@ TEST(Motion, BadInputIsRefused) {
   EXPECT_THROW(features_to_joints(Features::Zero(3, 10)), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace motion_test
 }  // namespace pr::motion

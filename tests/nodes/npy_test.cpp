@@ -17,7 +17,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace npy_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 
@@ -314,5 +314,5 @@ TEST(Npy, WritesAreAtomicNoTempFilesLeft) {
   EXPECT_EQ(files_in(dir), (std::vector<std::string>{"joints.npy", "mean.npy", "occupied.npy"}));
 }
 
-}  // namespace
+}  // namespace npy_test
 }  // namespace pr

@@ -6,7 +6,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace prime_detector_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr TimeNs kS = 1'000'000'000;
 
@@ -225,5 +225,5 @@ TEST(PrimeDetector, CountsOnEndOfStream) {
   EXPECT_EQ(eos[0]->counters.at("prime_detector.primed"), 1);
 }
 
-}  // namespace
+}  // namespace prime_detector_test
 }  // namespace pr

@@ -15,7 +15,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace reach_detector_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using test::env;
 
@@ -421,5 +421,5 @@ TEST(ReachDetectorRealData, RunsOnBandaiAndCmu) {
   std::printf("  bandai events/files by content:%s\n", line.c_str());
 }
 
-}  // namespace
+}  // namespace reach_detector_test
 }  // namespace pr

@@ -10,7 +10,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace reader_fuzz_findings_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 
@@ -107,5 +107,5 @@ TEST(ReaderFuzzFindings, ATimestampBeyondTheNanosecondRangeIsARowErrorNamingTheL
   EXPECT_GT(test::samples<PoseBatch>(envs).size(), 100u);
 }
 
-}  // namespace
+}  // namespace reader_fuzz_findings_test
 }  // namespace pr

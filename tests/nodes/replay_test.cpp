@@ -18,7 +18,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace replay_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 using live::PlannedMessage;
 using live::ReplayOptions;
@@ -635,11 +635,11 @@ TEST(Replay, MpsSampleSendsEveryReaderSample) {
   EXPECT_EQ(hello->world_up, 'z');
 }
 
-}  // namespace
+}  // namespace replay_test
 }  // namespace pr
 
 namespace pr {
-namespace {
+namespace replay_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 /// A python3 with pyzmq and msgpack (Debian python3-zmq python3-msgpack), or "".
 std::string python_with_zmq() {
@@ -692,5 +692,5 @@ TEST(Replay, PythonMpsClientSendsTheSameBytes) {
   }
 }
 
-}  // namespace
+}  // namespace replay_test
 }  // namespace pr

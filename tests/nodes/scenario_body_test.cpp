@@ -15,7 +15,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace scenario_body_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 struct Recorded {
   std::vector<BodySample> body;
@@ -271,5 +271,5 @@ TEST(ScenarioBody, ShelvesAreReachedHighAndLowWithoutSkatingAndMostEventsArePrim
   EXPECT_GE(primed, 0.6 * events) << primed << " of " << events;
 }
 
-}  // namespace
+}  // namespace scenario_body_test
 }  // namespace pr

@@ -21,7 +21,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace scenario_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 struct Scene {
   std::vector<sim::TruthEvent> truth;
@@ -431,5 +431,5 @@ TEST(Scenario, TheCommandWritesEachLayoutAsTheLibraryDoes) {
   EXPECT_NE(test::run_binary("scenario --as vrs --out " + root + "/x", root + "/bad.log"), 0);
 }
 
-}  // namespace
+}  // namespace scenario_test
 }  // namespace pr

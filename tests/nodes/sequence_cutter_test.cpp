@@ -6,7 +6,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace sequence_cutter_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 constexpr TimeNs kS = 1'000'000'000;
 
@@ -158,5 +158,5 @@ TEST(SequenceCutter, SequenceIdsAreFileSafe) {
   EXPECT_EQ(sequence_id("hdepic", std::string(100, 'y'), e).size(), 6 + 1 + 100 + 1 + 7 + 1 + 3);  // short ids unchanged
 }
 
-}  // namespace
+}  // namespace sequence_cutter_test
 }  // namespace pr

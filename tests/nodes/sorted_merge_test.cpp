@@ -9,7 +9,7 @@
 #include "nodes/io/sorted_merge.hpp"
 
 namespace pr {
-namespace {
+namespace sorted_merge_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::string fmt_key(int run, int k) {
   char buf[32];
@@ -91,5 +91,5 @@ TEST(SortedMerge, APrefixRecordingOverlapsOnlyItsNeighbour) {
   EXPECT_EQ(c.max_open, 2);
 }
 
-}  // namespace
+}  // namespace sorted_merge_test
 }  // namespace pr

@@ -5,7 +5,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace tee_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 TEST(Tee, ForwardsEveryEnvelopeUnchanged) {
   std::vector<Envelope> in;
@@ -34,5 +34,5 @@ TEST(Tee, TakesNoParameters) {
   EXPECT_THROW(Tee{p}, ConfigError);
 }
 
-}  // namespace
+}  // namespace tee_test
 }  // namespace pr

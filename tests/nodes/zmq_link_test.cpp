@@ -17,7 +17,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace zmq_link_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 std::string endpoint(int k) { return "tcp://127.0.0.1:" + std::to_string(21000 + (::getpid() % 4000) * 4 + k); }
 
@@ -299,5 +299,5 @@ TEST(ZmqLink, ASenderThatGoesSilentIsNamedAndTheLinkEnds) {
   EXPECT_EQ(rays, 4);  // fine's one and quiet's three: what arrived is passed on
 }
 
-}  // namespace
+}  // namespace zmq_link_test
 }  // namespace pr

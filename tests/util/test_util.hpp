@@ -16,6 +16,9 @@ namespace pr::test {
 /// The bundled data path (PRIMEREACH_DATA, else ../shared/data as configured by CMake).
 std::string data_dir();
 bool has_data();
+/// Skips the test (with the reason) when the bundled data is absent, as on a fresh clone.
+#define PR_NEED_DATA() \
+  if (!::pr::test::has_data()) GTEST_SKIP() << "no data at " << ::pr::test::data_dir()
 /// A fresh empty folder under the build tree's temp area.
 std::string temp_dir(const std::string& name);
 

@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace render_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 struct Fixture {
   std::string dir, dataset, pred;  // pred: the ground truth shifted 0.3 m along x
@@ -294,5 +294,5 @@ TEST(Render, BadInputIsNamedAndTheRenderGoesOnWithoutTheBadPanel) {
             64);
 }
 
-}  // namespace
+}  // namespace render_test
 }  // namespace pr

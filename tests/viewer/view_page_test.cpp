@@ -25,7 +25,7 @@
 #include "util/test_util.hpp"
 
 namespace pr {
-namespace {
+namespace view_page_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -291,5 +291,5 @@ TEST(ViewPage, BadPredictionFoldersAreNamedAndLeftOut) {
   for (const json& s : p3["sequences"]) EXPECT_EQ(s["methods"][0]["metrics_source"], "computed");
 }
 
-}  // namespace
+}  // namespace view_page_test
 }  // namespace pr

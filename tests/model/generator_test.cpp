@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace pr {
-namespace {
+namespace generator_test {  // named: a folder's tests are one unity build (tests/CMakeLists.txt)
 
 // Curated, canonical sequences of two generated recordings, as envelopes in stream order.
 const std::vector<Envelope>& curated() {
@@ -231,5 +231,5 @@ TEST(Generator, RejectsBadParameters) {
   EXPECT_THROW(Generator(params({{"unknown", "1"}})), ConfigError);
 }
 
-}  // namespace
+}  // namespace generator_test
 }  // namespace pr
