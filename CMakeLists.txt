@@ -12,16 +12,24 @@ set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
 option(PR_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(PR_BUILD_BENCHMARKS "Build Google Benchmark programs" ON)
 option(PR_BUILD_EXAMPLES "Build the examples" ON)
-# The libFuzzer harnesses (fuzz/, scripts/fuzz.sh): a clang build of the parsers alone, every
-# library instrumented for coverage and checked by ASan+UBSan; no tool, no tests (libtorch only for
-# the checkpoint loader's harness, fuzz/CMakeLists.txt).
-option(PR_FUZZ "Build only the fuzz harnesses (clang)" OFF)
-if(PR_FUZZ)
-  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-    message(FATAL_ERROR "PR_FUZZ needs clang (libFuzzer): CXX=clang++ cmake -DPR_FUZZ=ON ...")
-  endif()
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+# Sanitizer trees (scripts/sanitizer-tree.sh, used by scripts/test.sh --sanitize and scripts/fuzz.sh):
+# PR_SANITIZE=address,undefined or thread instruments every target.
+set(PR_SANITIZE "" CACHE STRING "Sanitizers for every target: address,undefined | thread (empty: none)")
+if(PR_SANITIZE STREQUAL "address,undefined")
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+elseif(PR_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread)
+  add_link_options(-fsanitize=thread)
+elseif(NOT PR_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "PR_SANITIZE is address,undefined or thread, not '${PR_SANITIZE}'")
+endif()
+# The libFuzzer harnesses (fuzz/, scripts/fuzz.sh) are built in the ASan+UBSan tree, beside the
+# suite: one instrumented build serves both. Needs clang; the libraries they link are instrumented
+# for coverage as well (which the tests that link them run with, at a small cost).
+option(PR_FUZZ "Also build the fuzz harnesses (clang, with PR_SANITIZE=address,undefined)" OFF)
+if(PR_FUZZ AND NOT (CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND PR_SANITIZE STREQUAL "address,undefined"))
+  message(FATAL_ERROR "PR_FUZZ needs clang and ASan+UBSan: scripts/sanitizer-tree.sh address,undefined")
 endif()
 
 find_package(TBB REQUIRED)
@@ -32,9 +40,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
-if(NOT PR_FUZZ)
-  find_package(Torch REQUIRED)
-endif()
+find_package(Torch REQUIRED)
 # oneDNN's sgemm for the model's matrix products (model/fast_ops.hpp): libtorch links libdnnl too.
 # Found by hand: Debian's dnnl-config.cmake requires the OpenCL headers, which the CPU library
 # does not use (and it has no pkg-config file).
@@ -70,15 +76,25 @@ add_library(pr_messages STATIC ${PR_MESSAGES_SRC})
 target_include_directories(pr_messages PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pr_messages PUBLIC Eigen3::Eigen msgpackc-cxx spdlog::spdlog fmt::fmt)
 
+# Debian's libtorch 1.13 headers do not compile as C++20 with clang 14 (c10::IValue is incomplete
+# where libstdc++'s constexpr std::vector needs it): with clang (the sanitizer trees), a target that
+# includes them is built as C++17, which our headers also compile as. gcc builds them as C++20.
+function(pr_link_libtorch target)
+  target_link_libraries(${target} PRIVATE ${TORCH_LIBRARIES})
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    set_target_properties(${target} PROPERTIES CXX_STANDARD 17)
+    target_compile_options(${target} PRIVATE -Wno-c++20-extensions)
+  endif()
+endfunction()
+
 # model/: libtorch code. Kept in few translation units (each costs ~30 s to compile), and out of
 # the curation path: the tool starts in milliseconds without it.
 # The generator node needs libtorch, so it is built here rather than with the other nodes.
 file(GLOB PR_MODEL_SRC CONFIGURE_DEPENDS model/*.cpp)
 list(APPEND PR_MODEL_SRC ${CMAKE_CURRENT_SOURCE_DIR}/nodes/generator.cpp)
-if(PR_MODEL_SRC AND NOT PR_FUZZ)
-  add_library(pr_model STATIC ${PR_MODEL_SRC})
-  target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP pr_dnnl)
-endif()
+add_library(pr_model STATIC ${PR_MODEL_SRC})
+target_link_libraries(pr_model PUBLIC pr_graphs ${TORCH_LIBRARIES} PkgConfig::LIBZIP pr_dnnl)
+pr_link_libtorch(pr_model)
 
 # nodes/: one node per .hpp/.cpp pair, plus the file-format readers they use.
 file(GLOB PR_NODES_SRC CONFIGURE_DEPENDS nodes/*.cpp nodes/io/*.cpp nodes/algo/*.cpp nodes/readers/*.cpp nodes/sim/*.cpp nodes/motion/*.cpp nodes/eval/*.cpp nodes/live/*.cpp)
@@ -93,7 +109,6 @@ target_link_libraries(pr_graphs PUBLIC pr_nodes TBB::tbb)
 
 if(PR_FUZZ)
   add_subdirectory(fuzz)
-  return()
 endif()
 
 # viewer/: the viewer page and the stick-figure renderer (cairo, FFmpeg, the bundled front-end).
@@ -106,12 +121,11 @@ file(GLOB PR_APP_SRC CONFIGURE_DEPENDS app/*.cpp)
 add_executable(primereach ${PR_APP_SRC})
 target_link_libraries(primereach PRIVATE pr_graphs pr_viewer CLI11::CLI11 ${CMAKE_DL_LIBS})
 
-if(PR_MODEL_SRC)
-  file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)
-  add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp app/live_cmd.cpp app/stop_signals.cpp)
-  target_link_libraries(primereach-model PRIVATE pr_graphs pr_model CLI11::CLI11 ${CMAKE_DL_LIBS})
-  add_dependencies(primereach primereach-model)
-endif()
+file(GLOB PR_MODEL_APP_SRC CONFIGURE_DEPENDS app/model/*.cpp)
+add_executable(primereach-model ${PR_MODEL_APP_SRC} app/blas_check.cpp app/run_cmd.cpp app/live_cmd.cpp app/stop_signals.cpp)
+target_link_libraries(primereach-model PRIVATE pr_graphs pr_model CLI11::CLI11 ${CMAKE_DL_LIBS})
+pr_link_libtorch(primereach-model)
+add_dependencies(primereach primereach-model)
 
 if(PR_BUILD_EXAMPLES)
   file(GLOB PR_EXAMPLES CONFIGURE_DEPENDS examples/*.cpp)

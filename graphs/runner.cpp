@@ -13,7 +13,15 @@
 #include <spdlog/spdlog.h>
 #include <thread>
 #include <unistd.h>
+// A TSan build: gcc says __SANITIZE_THREAD__, clang only __has_feature(thread_sanitizer).
 #if defined(__SANITIZE_THREAD__)
+#define PR_TSAN 1
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define PR_TSAN 1
+#endif
+#endif
+#if defined(PR_TSAN)
 #include <sanitizer/tsan_interface.h>
 #endif
 
@@ -160,12 +168,12 @@ class Progress {
 // libtbb.so). Each put marks the message's heap payload as released and each body marks it as
 // acquired: the happens-before TBB guarantees for that message, and no more. No-ops without TSan.
 inline void handed_over(const void* payload) {
-#if defined(__SANITIZE_THREAD__)
+#if defined(PR_TSAN)
   if (payload) __tsan_release(const_cast<void*>(payload));
 #endif
 }
 inline void taken_over(const void* payload) {
-#if defined(__SANITIZE_THREAD__)
+#if defined(PR_TSAN)
   if (payload) __tsan_acquire(const_cast<void*>(payload));
 #endif
 }

@@ -4,9 +4,10 @@
 #   scripts/fuzz.sh [SECONDS] [HARNESS...]      each harness for SECONDS (default 60)
 #   FUZZ_RUNS=10000000 scripts/fuzz.sh 0 csv    a fixed number of executions instead of a time
 #
-# Builds build-fuzz/ with clang (-DPR_FUZZ=ON: libFuzzer + ASan + UBSan on the parsers; no
-# libtorch), then runs each harness fuzz/<name>_fuzz.cpp from its committed seeds
-# (fuzz/corpus/<name>) into a working corpus (build-fuzz/corpus/<name>, kept between runs), and
+# Builds the harnesses in the ASan+UBSan tree, build-asan/ (scripts/sanitizer-tree.sh: clang,
+# libFuzzer + ASan + UBSan; the same tree scripts/test.sh --sanitize address,undefined runs the
+# suite in), then runs each harness fuzz/<name>_fuzz.cpp from its committed seeds
+# (fuzz/corpus/<name>) into a working corpus (build-asan/corpus/<name>, kept between runs), and
 # prints one row per harness: executions, executions per second, coverage (edges, features),
 # corpus size, findings. Inputs that crash, hang (-timeout), leak or run out of memory
 # (-rss_limit_mb) are saved under build-fuzz/findings/; the script then exits 1. A finding
@@ -17,22 +18,17 @@
 # FUZZ_FORK (processes per harness, default 1: with N > 1, libFuzzer's -fork=N runs N fuzzing
 # processes on one corpus and FUZZ_RUNS counts the executions of all of them; unlike fork mode's
 # default, a crash, hang or out-of-memory still stops the run), FUZZ_TIMEOUT (s per input, 10),
-# FUZZ_RSS_MB (2048), FUZZ_MAX_LEN (bytes per input, 65536), BUILD (build-fuzz).
+# FUZZ_RSS_MB (2048), FUZZ_MAX_LEN (bytes per input, 65536). The tree is -O1 (PR_SANITIZE_OPT).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_EACH=${1:-60}
 shift || true
-BUILD=${BUILD:-build-fuzz}
 JOBS=${FUZZ_JOBS:-1}
 FORK=${FUZZ_FORK:-1}
 log() { echo "fuzz: $*" >&2; }
 [[ "$FORK" =~ ^[1-9][0-9]*$ ]] || { log "FUZZ_FORK must be a whole number of processes, 1 or more (got '$FORK')"; exit 2; }
 
-command -v clang++ >/dev/null || { log "clang++ is missing (scripts/install-deps.sh installs clang and libclang-rt-14-dev)"; exit 2; }
-if [ ! -f "$BUILD/CMakeCache.txt" ]; then
-  CC=clang CXX=clang++ cmake -S . -B "$BUILD" -DPR_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo >&2
-fi
-cmake --build "$BUILD" -j"$(nproc)" >&2
+BUILD=$(./scripts/sanitizer-tree.sh address,undefined)
 
 HARNESSES=("$@")
 if [ ${#HARNESSES[@]} -eq 0 ]; then
@@ -41,6 +37,16 @@ if [ ${#HARNESSES[@]} -eq 0 ]; then
     HARNESSES+=("${n%_fuzz}")
   done
 fi
+
+targets=()
+for name in "${HARNESSES[@]}"; do
+  [ -f "fuzz/${name}_fuzz.cpp" ] || { log "no harness $name (fuzz/${name}_fuzz.cpp)"; exit 2; }
+  targets+=("${name}_fuzz")
+done
+build_started=$SECONDS
+cmake --build "$BUILD" -j"$(nproc)" --target "${targets[@]}" >&2
+build_s=$((SECONDS - build_started))
+runs_started=$SECONDS
 
 mkdir -p "$BUILD/findings" "$BUILD/logs"
 run_one() {
@@ -61,7 +67,6 @@ run_one() {
 pids=()
 status=0
 for name in "${HARNESSES[@]}"; do
-  [ -x "$BUILD/fuzz/${name}_fuzz" ] || { log "no harness $name (fuzz/${name}_fuzz.cpp)"; exit 2; }
   log "$name: $([ -n "${FUZZ_RUNS:-}" ] && echo "$FUZZ_RUNS runs" || echo "$SECONDS_EACH s")"
   run_one "$name" &
   pids+=($!)
@@ -91,5 +96,7 @@ for name in "${HARNESSES[@]}"; do
   printf '%-14s %12s %9s %7s %7s %7s %8s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" "$files" "$found"
   [ "$found" -eq 0 ] || status=1
 done
+# For .ci/run's stage table: "<tree> <install s> <build s> <run s>" (fuzz.sh installs nothing).
+[ -n "${PR_STAGE_TIMES:-}" ] && echo "$BUILD 0 $build_s $((SECONDS - runs_started))" >>"$PR_STAGE_TIMES"
 [ $status -eq 0 ] || log "findings (or a harness that failed): see $BUILD/findings and $BUILD/logs"
 exit $status

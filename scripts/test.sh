@@ -22,18 +22,12 @@ while [ $# -gt 0 ]; do
 done
 jobs=$(nproc 2>/dev/null || echo 2)
 ./scripts/install-deps.sh
-# Sanitizer builds compile at -O1 without debug info: 30 % less build time than -O2 -g1, which is
-# what lets CI run both of them (docs/reliability.md). Reports still name the functions; for file
-# and line, rebuild with PR_SANITIZE_OPT="-O1 -g".
-opt=${PR_SANITIZE_OPT:--O1 -g0}
 
 # The concurrent tests TSan runs (ctest -R), and the targets they need.
 TSAN_TESTS='^(CurationGraph|MixedCurationGraph|DagGraph|FanIn|Tee|ZmqLink|LiveSource|LiveGraph|Replay|Shards|SlurmCurate|SlurmCluster|DatasetWriterLive|CurveLink)\.'
-TSAN_TARGETS=(primereach curation_graph_test dag_graph_test fan_in_test live_graph_test shards_test slurm_curate_test
-  slurm_cluster_test tee_test zmq_link_test live_source_test replay_test dataset_writer_live_test curve_link_test
-  mixed_reader_test
-  example_custom_graph)
+TSAN_TARGETS=(primereach graphs_tests nodes_tests example_custom_graph)
 
+build_started=$SECONDS
 case $SANITIZE in
   "")
     ./scripts/build.sh
@@ -41,10 +35,7 @@ case $SANITIZE in
     filter=()
     ;;
   address,undefined | undefined,address)
-    dir=build-asan
-    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
-    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="$opt -DNDEBUG" -DPR_BUILD_BENCHMARKS=OFF \
-      -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
+    dir=$(./scripts/sanitizer-tree.sh address,undefined)
     cmake --build "$dir" -j"$jobs"
     filter=()
     export ASAN_OPTIONS="abort_on_error=1:detect_leaks=1:detect_stack_use_after_return=0"
@@ -52,9 +43,7 @@ case $SANITIZE in
     export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$PWD/scripts/sanitizers/ubsan.supp"
     ;;
   thread)
-    dir=build-tsan
-    cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="$opt -DNDEBUG" -DPR_BUILD_BENCHMARKS=OFF \
-      -DCMAKE_CXX_FLAGS="-fsanitize=thread" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
+    dir=$(./scripts/sanitizer-tree.sh thread)
     cmake --build "$dir" -j"$jobs" --target "${TSAN_TARGETS[@]}"
     filter=(-R "$TSAN_TESTS")
     # history_size=7: the older access of a report keeps its stack, so that the suppressions that
@@ -66,14 +55,18 @@ case $SANITIZE in
     exit 64
     ;;
 esac
+build_s=$((SECONDS - build_started))
 
-echo "test.sh: $dir built in $SECONDS s (with the Debian packages' check)" >&2
+echo "test.sh: $dir built in $build_s s (the Debian packages' check before it: $((build_started)) s)" >&2
 cd "$dir"
 # Tests that need Slurm start the single-node cluster themselves (scripts/slurm-cluster.sh);
 # it is stopped here, whatever the result.
 status=0
 started=$SECONDS
 ctest --output-on-failure -j"$jobs" --timeout 900 "${filter[@]}" || status=$?
-echo "test.sh: $dir tests ran in $((SECONDS - started)) s" >&2
+tests_s=$((SECONDS - started))
+echo "test.sh: $dir tests ran in $tests_s s" >&2
+# For .ci/run's stage table: the build's and the tests' seconds, on one line.
+[ -n "${PR_STAGE_TIMES:-}" ] && echo "$dir $build_started $build_s $tests_s" >>"$PR_STAGE_TIMES"
 ../scripts/slurm-cluster.sh stop >/dev/null 2>&1 || true
 exit "$status"

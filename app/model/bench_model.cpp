@@ -101,9 +101,10 @@ nlohmann::ordered_json bench_gemm(const model::ModelConfig& cfg, const BenchArgs
   const std::vector<std::pair<std::string, std::int64_t>> rows = {
       {"b1", n}, {"guided b1", 2 * n}, {"b32", 32 * n}, {"training", std::int64_t{a.train_batch} * a.train_frames}};
   nlohmann::ordered_json out = nlohmann::json::array();
-  for (const auto& [row_name, M] : rows)
+  for (const auto& [row_name, m] : rows)
     for (const auto& [layer, nk] : layers) {
-      const auto [N, K] = nk;
+      // Plain copies, not structured bindings: clang 14 cannot capture those in the lambda below.
+      const std::int64_t M = m, N = nk[0], K = nk[1];
       auto x = torch::randn({M, K}), w = torch::randn({N, K});
       auto y = torch::empty({M, N});
       nlohmann::ordered_json r = {{"rows", row_name}, {"layer", layer}, {"M", M}, {"N", N}, {"K", K}};

@@ -393,7 +393,8 @@ TEST(ReachDetectorRealData, RunsOnBandaiAndCmu) {
     // Each event with the wrist's place relative to the pelvis: out in the ground plane, and up.
     auto body = test::samples<BodyBatch>(in);
     std::string times;
-    for (const auto& [s, e] : ev) {
+    for (const auto& stream_and_event : ev) {
+      const Event& e = stream_and_event.second;  // not a structured binding: clang 14 cannot capture one
       auto at = std::find_if(body.begin(), body.end(), [&](const BodySample& b) { return b.t >= e.t_event; });
       Vec3 rel = e.target.center - (at == body.end() ? body.back() : *at).joints[0];
       times += fmt::format(" {}@{:.2f}s({:.2f},{:+.2f})", e.object == "left_wrist_target" ? "L" : "R",
