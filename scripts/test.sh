@@ -63,7 +63,10 @@ cd "$dir"
 # it is stopped here, whatever the result.
 status=0
 started=$SECONDS
-ctest --output-on-failure -j"$jobs" --timeout 900 "${filter[@]}" || status=$?
+# A CPU slot per core for the tests that work; the tests that wait take none (tests/waiting_tests.cmake)
+# and run beside them, up to -j of all kinds at once.
+printf '{"version": {"major": 1, "minor": 0}, "local": [{"cpus": [{"id": "0", "slots": %d}]}]}\n' "$jobs" >cpu-slots.json
+ctest --output-on-failure -j"$((jobs * 3))" --resource-spec-file cpu-slots.json --timeout 900 "${filter[@]}" || status=$?
 tests_s=$((SECONDS - started))
 echo "test.sh: $dir tests ran in $tests_s s" >&2
 # For .ci/run's stage table: the build's and the tests' seconds, on one line.

@@ -37,6 +37,8 @@ foreach(area_dir ${PR_TEST_AREAS})
   add_dependencies(${name} primereach)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
 endforeach()
+# The tests that wait rather than work take no CPU slot (tests/waiting_tests.cmake).
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/waiting_tests.cmake)
 
 # The custom-graph example is run by a test (a graph built in code with a user node).
 if(TARGET example_custom_graph)

@@ -500,13 +500,13 @@ TEST(LiveGraph, ThePythonClientConnectsWithCurveKeysAndWithoutThemIsRefused) {
 TEST(LiveGraph, ATwoHourSessionNeedsNoMoreMemoryThanATenMinuteOne) {
   if (test::under_sanitizer()) GTEST_SKIP() << "resident memory under a sanitizer is not the program's own";
   // Gen 2 rates (gaze 30 Hz, pose and hands 10 Hz, 100-ms batches) from a 5-minute recording
-  // looped, at 60x: 10 minutes of session (2 loops) against 2 hours (24 loops, 2 minutes).
+  // looped, at 240x: 10 minutes of session (2 loops) against 2 hours (24 loops, 30 s).
   auto rec = test::scenario("live-soak", 300, 6, 9);
   std::map<int, long> peak_kb;
   for (int loops : {2, 24}) {
     LiveRun run(fmt::format("soak{}", loops));
     Process receiver(run.receiver_args(1, 5), run.dir + "/live.log");
-    Process client(fmt::format("replay --format adt {} --to {} --profile gen2 --loop {} --speed 60", rec, run.ep,
+    Process client(fmt::format("replay --format adt {} --to {} --profile gen2 --loop {} --speed 240", rec, run.ep,
                                loops),
                    run.dir + "/replay.log");
     ASSERT_EQ(client.wait(300), 0) << test::read_text(run.dir + "/replay.log");
