@@ -71,8 +71,12 @@ for name in "${HARNESSES[@]}"; do
   run_one "$name" &
   pids+=($!)
   if [ ${#pids[@]} -ge "$JOBS" ]; then
-    wait "${pids[0]}" || status=1
-    pids=("${pids[@]:1}")
+    # The next harness starts when any one ends, not the oldest (their lengths differ tenfold).
+    ended=""
+    wait -n -p ended "${pids[@]}" || status=1
+    remaining=()
+    for p in "${pids[@]}"; do [ "$p" = "$ended" ] || remaining+=("$p"); done
+    pids=("${remaining[@]}")
   fi
 done
 for p in "${pids[@]}"; do wait "$p" || status=1; done
