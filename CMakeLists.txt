@@ -26,7 +26,7 @@ elseif(NOT PR_SANITIZE STREQUAL "")
 endif()
 # The libFuzzer harnesses (fuzz/, scripts/fuzz.sh) are built in the ASan+UBSan tree, beside the
 # suite: one instrumented build serves both. Needs clang; the libraries they link are instrumented
-# for coverage as well (which the tests that link them run with, at a small cost).
+# for coverage as well (the tests that link them run so too, at no measurable cost).
 option(PR_FUZZ "Also build the fuzz harnesses (clang, with PR_SANITIZE=address,undefined)" OFF)
 if(PR_FUZZ AND NOT (CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND PR_SANITIZE STREQUAL "address,undefined"))
   message(FATAL_ERROR "PR_FUZZ needs clang and ASan+UBSan: scripts/sanitizer-tree.sh address,undefined")

@@ -10,7 +10,7 @@
 # (fuzz/corpus/<name>) into a working corpus (build-asan/corpus/<name>, kept between runs), and
 # prints one row per harness: executions, executions per second, coverage (edges, features),
 # corpus size, findings. Inputs that crash, hang (-timeout), leak or run out of memory
-# (-rss_limit_mb) are saved under build-fuzz/findings/; the script then exits 1. A finding
+# (-rss_limit_mb) are saved under build-asan/findings/; the script then exits 1. A finding
 # becomes a regression test (tests/...) and its input a seed.
 #
 # Environment: FUZZ_SEED (libFuzzer's -seed; 0, the default, picks one; CI gives 1 with FUZZ_RUNS,
